@@ -69,7 +69,7 @@ simbench: $(BENCH_BIN)
 $(BENCH_BIN): $(BENCH_SRC) $(BENCH_HDR) Makefile | apt-deps
 	@mkdir -p $(@D)
 	@echo "  CC    simbench"
-	@$(CC) $(BENCH_CFLAGS) $$(pkg-config --cflags simavr) -o $@ $(BENCH_SRC) -lsimavr -lelf
+	@$(CC) $(BENCH_CFLAGS) $$(pkg-config --cflags simavr) -o $@ $(BENCH_SRC) -lsimavr -lelf -pthread
 
 # The live bench where the kernel has CAN and vcan0 exists (make vcan): paced to
 # the wall clock at TIME_SCALE, its CAN bus bridged to CAN_CHANNEL; otherwise the

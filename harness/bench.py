@@ -18,6 +18,7 @@ import re
 import select
 import socket
 import subprocess
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Mapping
@@ -146,15 +147,19 @@ class Bench:
         if pty:
             argv.append("--pty")
         argv += list(extra_args)
+        # The bench's stderr (its log) goes to a file, never to a pipe: a pipe that
+        # nobody reads during the runs fills at 64 KiB and then blocks the bench
+        # (issue 13 point 8: a campaign's resets hung it that way).
+        self._stderr = tempfile.TemporaryFile(prefix="simbench-", suffix=".log")
         self._proc = subprocess.Popen(
-            argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE
+            argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self._stderr
         )
         self._chan = _Channel(self._proc.stdout.fileno(), self._proc.stdin.fileno(), self._close_pipes)
         self._init_common(keep_events)
         first = self._chan.readline()
         if first is None or not first.startswith("READY"):
-            err = self._proc.stderr.read().decode(errors="replace") if self._proc.stderr else ""
             self._proc.wait()
+            err = self.stderr_text()
             msg = first or err
             m = re.search(r'FATAL msg=("(?:[^"\\]|\\.)*")', msg or "")
             raise BenchError(json.loads(m.group(1)) if m else f"the bench did not start: {msg.strip()}")
@@ -176,6 +181,7 @@ class Bench:
             raise BenchError(f"cannot reach the bench at {socket_path}: {exc.strerror}") from None
         self = cls.__new__(cls)
         self._proc = None
+        self._stderr = None
         self._sock = sock
         self._chan = _Channel(sock.fileno(), sock.fileno(), sock.close)
         self._init_common(keep_events)
@@ -215,14 +221,26 @@ class Bench:
             raise BenchError("the bench is closed")
         self._chan.send(line)
         infos = []
+        cut = None
         while True:
             reply = self._chan.readline()
             if reply is None:
                 raise BenchError(f"the bench exited during {line.split()[0]!r}{self._stderr_tail()}")
+            if reply.startswith("ERR stalled=") or (cut and reply.startswith("ERR")):
+                # the watchdog's report (simbench/watchdog.c): the bench ends
+                raise BenchError(str(parse_fields(reply[3:]).get("msg", reply)))
+            if cut:
+                raise BenchError(f"malformed line from the bench: {cut!r}")
             if reply.startswith("E "):
-                ev = self._dispatch(reply)
+                try:
+                    ev = self._dispatch(reply)
+                except BenchError:
+                    cut = reply     # a line the watchdog's report may have cut short
+                    continue
                 if on_event:
                     on_event(ev)
+            elif reply == "":
+                continue        # the end of a line cut short by the watchdog's report
             elif reply.startswith("I "):
                 infos.append(parse_fields(reply[2:]))
             elif reply.startswith("OK"):
@@ -282,14 +300,25 @@ class Bench:
     def attached(self) -> bool:
         return self._proc is None
 
+    def stderr_text(self) -> str:
+        """What the bench this object started wrote on its stderr so far (its log:
+        simavr's messages up to --log-level); "" for an attached bench."""
+        if self._stderr is None:
+            return ""
+        try:
+            fd = self._stderr.fileno()
+            return os.pread(fd, os.fstat(fd).st_size, 0).decode(errors="replace")
+        except (ValueError, OSError):
+            return ""
+
     def _stderr_tail(self) -> str:
-        if self._proc is None or self._proc.stderr is None:
+        if self._proc is None:
             return ""
         try:
             self._proc.wait(timeout=5)
-            tail = self._proc.stderr.read().decode(errors="replace").strip().splitlines()[-5:]
-        except (subprocess.TimeoutExpired, ValueError, OSError):
+        except subprocess.TimeoutExpired:
             return ""
+        tail = self.stderr_text().strip().splitlines()[-5:]
         return (": " + " | ".join(tail)) if tail else ""
 
     # -- time -----------------------------------------------------------------
@@ -463,8 +492,8 @@ class Bench:
             except subprocess.TimeoutExpired:
                 self._proc.kill()
                 self._proc.wait()
-            if self._proc.stderr:
-                self._proc.stderr.close()
+            if self._stderr is not None:
+                self._stderr.close()
         else:
             self._chan.close()
 

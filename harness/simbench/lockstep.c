@@ -36,6 +36,7 @@
 #include "gpio.h"
 #include "spi.h"
 #include "trx24.h"
+#include "watchdog.h"
 #include <simavr/sim_core.h>
 #include <simavr/sim_cycle_timers.h>
 #include <simavr/sim_interrupts.h>
@@ -347,6 +348,7 @@ int lockstep_run_until(bench_t *b, uint64_t t_end_cyc)
 				b->max_skew_cyc = skew;
 		}
 		b->t_cyc = b->q_end;
+		watchdog_progress(b->t_cyc);
 		b->quanta++;
 		events_flush_before(b, b->t_cyc);
 		if (b->error_pending && b->stop_on_error)

@@ -1,7 +1,8 @@
 /*
  * main.c - simbench: the six-chip bench of the trigger chain.
  *
- *   simbench [--socket PATH] [--quantum-cyc N] [--pty] [--log FILE]
+ *   simbench [--socket PATH] [--quantum-cyc N] [--pty] [--log FILE] [--log-level N]
+ *            [--watchdog-s S]
  *            --gateway ELF --transmitter ELF --rim ELF
  *            [--rim-fl ELF] [--rim-fr ELF] [--rim-rl ELF] [--rim-rr ELF]
  *
@@ -10,6 +11,11 @@
  * of clients (make flash-sim). Start-up errors are printed as one line
  * "FATAL msg=..." (stdio mode: on the protocol channel; always: on stderr)
  * and the exit status is 2.
+ *
+ * The log gets simavr's messages up to --log-level (simavr's levels: 3 warning,
+ * the default, 4 trace, 5 debug); warnings also become "warn" events, errors
+ * stop the chip. --watchdog-s: the wall time without virtual-time progress
+ * after which a running command is reported stalled (watchdog.c; 0: never).
  */
 #define _GNU_SOURCE
 #include <getopt.h>
@@ -19,11 +25,13 @@
 #include <unistd.h>
 #include "bench.h"
 #include "protocol.h"
+#include "watchdog.h"
 
 #define DEFAULT_QUANTUM_CYC 256     /* 16 us: one IEEE 802.15.4 symbol */
 
 static bench_t the_bench;
 static int proto_out = -1;
+static int log_level = LOG_WARNING;
 
 static void fatal(const char *fmt, ...) __attribute__((format(printf, 1, 2), noreturn));
 static void fatal(const char *fmt, ...)
@@ -45,6 +53,12 @@ static void fatal(const char *fmt, ...)
  * address), warnings become "warn" events, the rest goes to the log */
 static void bench_logger(avr_t *avr, const int level, const char *format, va_list ap)
 {
+	/* simavr's own logger drops what is above the core's level; this one
+	 * drops what is above the bench's: a reset alone writes six trace lines,
+	 * 280 bytes (issue 13 point 8: 38 243 commands of a campaign filled a
+	 * 64 KiB stderr pipe that way) */
+	if (level > LOG_WARNING && level > log_level)
+		return;
 	char msg[1024];
 	vsnprintf(msg, sizeof msg, format, ap);
 	size_t n = strlen(msg);
@@ -70,14 +84,17 @@ static void bench_logger(avr_t *avr, const int level, const char *format, va_lis
 		json_escape(esc, sizeof esc, clean, o);
 		event_emit(c->bench, avr->cycle, c->index, "warn", "what=simavr msg=%s", esc);
 	} else if (the_bench.log) {
+		enum bench_activity was = watchdog_activity(ACT_LOG_WRITE);
 		fprintf(the_bench.log, "simavr[%d]: %s\n", level, clean);
+		watchdog_activity(was);
 	}
 }
 
 static void usage(void)
 {
 	fprintf(stderr,
-			"usage: simbench [--socket PATH] [--quantum-cyc N] [--pty] [--log FILE]\n"
+			"usage: simbench [--socket PATH] [--quantum-cyc N] [--pty] [--log FILE] [--log-level N]\n"
+			"                [--watchdog-s S]\n"
 			"                --gateway ELF --transmitter ELF --rim ELF\n"
 			"                [--rim-fl ELF] [--rim-fr ELF] [--rim-rl ELF] [--rim-rr ELF]\n");
 }
@@ -88,13 +105,16 @@ int main(int argc, char **argv)
 	const char *socket_path = NULL, *log_path = NULL;
 	unsigned long long quantum = DEFAULT_QUANTUM_CYC;
 	int with_pty = 0;
+	double watchdog_s = WATCHDOG_DEFAULT_WINDOW_S;
 	enum { O_SOCKET = 1, O_QUANTUM, O_PTY, O_LOG, O_GW, O_TX, O_RIM, O_FL, O_FR, O_RL, O_RR,
-		O_DEAD_HOOK };
+		O_DEAD_HOOK, O_LOG_LEVEL, O_WATCHDOG };
 	static const struct option opts[] = {
 		{ "socket", required_argument, 0, O_SOCKET },
 		{ "quantum-cyc", required_argument, 0, O_QUANTUM },
 		{ "pty", no_argument, 0, O_PTY },
 		{ "log", required_argument, 0, O_LOG },
+		{ "log-level", required_argument, 0, O_LOG_LEVEL },
+		{ "watchdog-s", required_argument, 0, O_WATCHDOG },
 		{ "gateway", required_argument, 0, O_GW },
 		{ "transmitter", required_argument, 0, O_TX },
 		{ "rim", required_argument, 0, O_RIM },
@@ -120,6 +140,24 @@ int main(int argc, char **argv)
 		} break;
 		case O_PTY: with_pty = 1; break;
 		case O_LOG: log_path = optarg; break;
+		case O_LOG_LEVEL: {
+			char *end;
+			long v = strtol(optarg, &end, 10);
+			if (*end || v < LOG_WARNING || v > LOG_DEBUG) {
+				fprintf(stderr, "FATAL msg=\"--log-level must be %d..%d (simavr's warning..debug)\"\n",
+						LOG_WARNING, LOG_DEBUG);
+				return 2;
+			}
+			log_level = (int)v;
+		} break;
+		case O_WATCHDOG: {
+			char *end;
+			watchdog_s = strtod(optarg, &end);
+			if (*end || !(watchdog_s >= 0) || watchdog_s > 3600) {
+				fprintf(stderr, "FATAL msg=\"--watchdog-s must be 0 (off) .. 3600 wall seconds\"\n");
+				return 2;
+			}
+		} break;
 		case O_GW: elf[0] = optarg; break;
 		case O_TX: elf[1] = optarg; break;
 		case O_RIM: for (int i = 2; i < 6; i++) if (!elf[i]) elf[i] = optarg; break;
@@ -160,6 +198,8 @@ int main(int argc, char **argv)
 	if (board_create(b, elf, with_pty, err, sizeof err))
 		fatal("%s", err);
 	events_flush_before(b, 0);
+	if (watchdog_start(b, watchdog_s, log_path ? log_path : "stderr"))
+		fatal("cannot start the progress watchdog thread");
 
 	int rc = socket_path ? protocol_serve_socket(b, socket_path)
 			: protocol_serve_stdio(b, STDIN_FILENO, proto_out);

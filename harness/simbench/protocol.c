@@ -31,6 +31,7 @@
 #include "gpio.h"
 #include "uart.h"
 #include "spi.h"
+#include "watchdog.h"
 
 #define MAX_CLIENTS        16
 #define CMD_MAX            8192
@@ -44,6 +45,7 @@ typedef struct client {
 	size_t in_len;
 	char *out;
 	size_t out_len, out_cap;
+	volatile int mid_line;    /* the last byte written did not end a line (watchdog.c) */
 	char sub[128];            /* comma-separated kinds, or "all" / "none" */
 } client_t;
 
@@ -88,6 +90,7 @@ static void out_try_flush(client_t *cl)
 	while (cl->open && cl->out_len) {
 		ssize_t w = write(cl->out_fd, cl->out, cl->out_len);
 		if (w > 0) {
+			cl->mid_line = cl->out[w - 1] != '\n';
 			memmove(cl->out, cl->out + w, cl->out_len - (size_t)w);
 			cl->out_len -= (size_t)w;
 		} else if (w < 0 && (errno == EAGAIN || errno == EWOULDBLOCK)) {
@@ -102,6 +105,7 @@ static void out_try_flush(client_t *cl)
 
 static void out_flush_blocking(client_t *cl)
 {
+	enum bench_activity was = watchdog_activity(ACT_CLIENT_WRITE);
 	while (cl->open && cl->out_len) {
 		out_try_flush(cl);
 		if (cl->open && cl->out_len) {
@@ -110,6 +114,7 @@ static void out_flush_blocking(client_t *cl)
 				drop_client(cl);
 		}
 	}
+	watchdog_activity(was);
 }
 
 static int subscribed(const client_t *cl, const char *kind)
@@ -687,10 +692,10 @@ static int execute(bench_t *b, client_t *cl, char *line)
 	} else if (!strcmp(cmd, "stats")) {
 		int o = snprintf(buf, sizeof buf,
 				"OK t_cyc=%llu quanta=%llu quantum_cyc=%llu max_skew_cyc=%llu "
-				"wall_run_s=%.6f events=%llu",
+				"wall_run_s=%.6f events=%llu vt_per_wall=%.4g",
 				(unsigned long long)b->t_cyc, (unsigned long long)b->quanta,
 				(unsigned long long)b->quantum_cyc, (unsigned long long)b->max_skew_cyc,
-				b->wall_s_running, (unsigned long long)b->ev_emitted);
+				b->wall_s_running, (unsigned long long)b->ev_emitted, watchdog_rate());
 		for (int i = 0; i < b->nchips; i++)
 			o += snprintf(buf + o, sizeof buf - o, " cyc_%s=%llu", b->chip[i].name,
 					(unsigned long long)b->chip[i].avr->cycle);
@@ -756,8 +761,10 @@ static int handle_input(bench_t *b, client_t *cl)
 		memcpy(line, cl->in, used);
 		memmove(cl->in, cl->in + used, cl->in_len - used);
 		cl->in_len -= used;
+		watchdog_command_begin(line, cl->out_fd, &cl->mid_line);
 		int quit = execute(b, cl, line);
 		out_flush_blocking(cl);
+		watchdog_command_end();
 		if (quit)
 			return 1;
 	}

@@ -32,7 +32,9 @@ SIZE    := $(CROSS)size
 
 F_CPU_HZ := 16000000UL
 
-CFLAGS := -std=gnu11 -Os -g -Wall -Wextra -Werror \
+# -gdwarf-4: Debian's avr-gcc 5.4 writes stabs for a bare -g, which avr-gdb 13
+# cannot read (docs/debugging.md); DWARF changes no byte of the code
+CFLAGS := -std=gnu11 -Os -gdwarf-4 -Wall -Wextra -Werror \
           -ffunction-sections -fdata-sections \
           -DF_CPU=$(F_CPU_HZ) -DBUILD_ID='"$(BUILD_ID)"' -Icommon
 DEPFLAGS := -MMD -MP

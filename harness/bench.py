@@ -74,6 +74,32 @@ class Event:
         return cls(int(parts[1]), parts[2], parts[3], parse_fields(rest), line)
 
 
+def gdb_args(gdb: Mapping[str, int] | None) -> list[str]:
+    """simbench's --gdb options for {chip: port} (port 0: any free one); a chip
+    that does not exist or a port out of range is a BenchError."""
+    out = []
+    for chip, port in (gdb or {}).items():
+        if chip not in paths.CHIPS:
+            raise BenchError(f"gdb: unknown chip {chip!r}: chips are {', '.join(paths.CHIPS)}")
+        if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
+            raise BenchError(f"gdb: {chip}'s port {port!r} is not a TCP port (0..65535, 0: any free one)")
+        out += ["--gdb", f"{chip}={port}"]
+    return out
+
+
+def parse_gdb_ports(text: str) -> dict[str, int]:
+    """hello's gdb=rim_fl:1234,gateway:1235 -> {chip: port}"""
+    out = {}
+    for item in filter(None, text.split(",")):
+        chip, _, port = item.partition(":")
+        out[chip] = int(port)
+    return out
+
+
+def gdb_command_line(port: int, image: str | os.PathLike = "") -> str:
+    return f"avr-gdb -ex 'target remote :{port}' {image}".rstrip()
+
+
 def seconds_to_cycles(seconds: float) -> int:
     return round(seconds * F_CPU_HZ)
 
@@ -129,6 +155,7 @@ class Bench:
         binary: str | os.PathLike | None = None,
         extra_args: Iterable[str] = (),
         keep_events: bool = True,
+        gdb: Mapping[str, int] | None = None,
     ):
         chosen = dict(paths.DEFAULT_IMAGES)
         for chip, image in (images or {}).items():
@@ -146,6 +173,7 @@ class Bench:
             argv += ["--quantum-cyc", str(quantum_cyc)]
         if pty:
             argv.append("--pty")
+        argv += gdb_args(gdb)
         argv += list(extra_args)
         # The bench's stderr (its log) goes to a file, never to a pipe: a pipe that
         # nobody reads during the runs fills at 64 KiB and then blocks the bench
@@ -164,6 +192,28 @@ class Bench:
             m = re.search(r'FATAL msg=("(?:[^"\\]|\\.)*")', msg or "")
             raise BenchError(json.loads(m.group(1)) if m else f"the bench did not start: {msg.strip()}")
         self.info = parse_fields(first[len("READY "):])
+
+    @property
+    def gdb_ports(self) -> dict[str, int]:
+        """{chip: TCP port} of the chips with a gdb server (127.0.0.1)."""
+        return parse_gdb_ports(str(self.info.get("gdb", "")))
+
+    def gdb_command(self, chip: str) -> str:
+        """The avr-gdb line to type for chip's server (docs/debugging.md)."""
+        ports = self.gdb_ports
+        if chip not in ports:
+            raise BenchError(f"{chip} has no gdb server on this bench (Bench(gdb={{{chip!r}: 0}}))")
+        image = self.images.get(chip, "") if hasattr(self, "images") else ""
+        return gdb_command_line(ports[chip], image)
+
+    def gdb_attach(self, chip: str, port: int = 0) -> int:
+        """Start a gdb server for chip on the running bench (it does not halt the
+        chip); returns its port."""
+        port = int(self.command(f"gdb {chip} {int(port)}")["port"])
+        ports = self.gdb_ports
+        ports[chip] = port
+        self.info["gdb"] = ",".join(f"{c}:{p}" for c, p in ports.items())
+        return port
 
     @classmethod
     def attach(cls, socket_path: str | os.PathLike | None = None, keep_events: bool = True) -> "Bench":

@@ -36,6 +36,7 @@
 #include "gpio.h"
 #include "spi.h"
 #include "trx24.h"
+#include "gdb.h"
 #include "watchdog.h"
 #include <simavr/sim_core.h>
 #include <simavr/sim_cycle_timers.h>
@@ -72,6 +73,7 @@ void chip_fail(chip_t *c, enum chip_status st, const char *fmt, ...)
 			st == CHIP_HALTED ? "halt" : "crash", "pc=0x%05x reason=%s",
 			(unsigned)c->avr->pc, esc);
 	c->bench->error_pending = 1;
+	gdb_chip_failed(c);
 }
 
 /* --- inbox: a min-heap of timed actions, driven by one simavr cycle timer --- */
@@ -210,6 +212,8 @@ static int chip_unpowered(bench_t *b, chip_t *c)
 static void chip_step(bench_t *b, chip_t *c)
 {
 	avr_t *avr = c->avr;
+	if (avr->gdb)
+		gdb_before_pass(b, c);      /* avr-gdb, once a quantum even asleep (gdb.c) */
 	/* Most quanta find a chip asleep with nothing due before the quantum end
 	 * (no timer, no pending interrupt, power on): it sleeps through, exactly
 	 * what one pass of the loop below does. */
@@ -249,7 +253,13 @@ static void chip_step(bench_t *b, chip_t *c)
 	}
 	if (avr->cycle >= b->q_end)
 		return;
+	int with_gdb = avr->gdb != NULL;
 	while (avr->cycle < b->q_end) {
+		if (with_gdb) {
+			/* gdb.c: breakpoints, steps and halts, before each instruction */
+			gdb_before_pass(b, c);
+		}
+		int executed = 0, watch_hit = 0;
 		if (avr->run != avr_callback_run_raw) {
 			/* simavr's watchdog swaps in a one-shot run function that resets
 			 * the core (and puts the normal one back) */
@@ -272,8 +282,15 @@ static void chip_step(bench_t *b, chip_t *c)
 			avr_cycle_timer_slot_p head = avr->cycle_timers.timer;
 			if (head && head->when < stop)
 				stop = head->when;
-			avr->run_cycle_count = stop > avr->cycle ? stop - avr->cycle : 1;
+			avr->run_cycle_count = stop > avr->cycle && !with_gdb ? stop - avr->cycle : 1;
 			new_pc = avr_run_one(avr);
+			executed = 1;
+			if (avr->state == cpu_Stopped) {
+				/* a gdb watchpoint (memhook.c, gdb.c): the instruction
+				 * has completed; the pass goes on as it would have */
+				watch_hit = 1;
+				avr->state = cpu_Running;
+			}
 		}
 		/* avr_cycle_timer_process() does nothing but set run_cycle_count to
 		 * 1 (run_cycle_limit stays 1) while no timer is due: testing the head
@@ -306,6 +323,11 @@ static void chip_step(bench_t *b, chip_t *c)
 			c->service_idle = !(avr->sreg[S_I] && avr->interrupt_state);
 			if (!c->service_idle)
 				avr_service_interrupts(avr);
+			if (avr->state == cpu_Stopped) {
+				/* a watchpoint on the stack the interrupt entry wrote */
+				watch_hit = 1;
+				avr->state = cpu_Running;
+			}
 		} else {
 			const char *why = avr->state == cpu_Crashed ? "simavr reported a crash"
 					: avr->state == cpu_Done ? "the core stopped (cpu_Done)"
@@ -315,6 +337,8 @@ static void chip_step(bench_t *b, chip_t *c)
 		}
 		if (c->status != CHIP_OK)
 			return;
+		if (with_gdb)
+			gdb_after_pass(c, executed, watch_hit);
 	}
 }
 
@@ -331,6 +355,8 @@ int lockstep_run_until(bench_t *b, uint64_t t_end_cyc)
 		uint64_t cap = air_quantum_cap();
 		if (cap && b->q_end > b->t_cyc + cap)
 			b->q_end = b->t_cyc + cap;
+		if (gdb_any(b))
+			gdb_hold(b);        /* a chip halted in avr-gdb: nothing runs (gdb.c) */
 		for (int i = 0; i < b->nchips; i++) {
 			chip_t *c = &b->chip[i];
 			if (c->status != CHIP_OK)

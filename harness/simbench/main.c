@@ -2,7 +2,7 @@
  * main.c - simbench: the six-chip bench of the trigger chain.
  *
  *   simbench [--socket PATH] [--quantum-cyc N] [--pty] [--log FILE] [--log-level N]
- *            [--watchdog-s S]
+ *            [--watchdog-s S] [--gdb CHIP[=PORT]]...
  *            --gateway ELF --transmitter ELF --rim ELF
  *            [--rim-fl ELF] [--rim-fr ELF] [--rim-rl ELF] [--rim-rr ELF]
  *
@@ -16,6 +16,9 @@
  * the default, 4 trace, 5 debug); warnings also become "warn" events, errors
  * stop the chip. --watchdog-s: the wall time without virtual-time progress
  * after which a running command is reported stalled (watchdog.c; 0: never).
+ * --gdb CHIP[=PORT]: simavr's gdb server for that chip on 127.0.0.1:PORT (0 or
+ * none: any free port; the READY/hello line says which), the chip halted at
+ * its reset vector until avr-gdb attaches and continues it (gdb.c).
  */
 #define _GNU_SOURCE
 #include <getopt.h>
@@ -25,6 +28,7 @@
 #include <unistd.h>
 #include "bench.h"
 #include "protocol.h"
+#include "gdb.h"
 #include "watchdog.h"
 
 #define DEFAULT_QUANTUM_CYC 256     /* 16 us: one IEEE 802.15.4 symbol */
@@ -77,9 +81,12 @@ static void bench_logger(avr_t *avr, const int level, const char *format, va_lis
 	}
 	clean[o] = 0;
 	chip_t *c = avr ? chip_of(avr) : NULL;
-	if (c && c->bench == &the_bench && level <= LOG_ERROR) {
+	/* simavr's gdb server logs avr-gdb's bad requests (a read past RAMEND while
+	 * it unwinds) as errors: the user's, not the chip's */
+	int from_gdb = !strncmp(clean, "GDB:", 4);
+	if (c && c->bench == &the_bench && level <= LOG_ERROR && !from_gdb) {
 		chip_fail(c, CHIP_CRASHED, "%s", clean);
-	} else if (c && c->bench == &the_bench && level == LOG_WARNING) {
+	} else if (c && c->bench == &the_bench && level == LOG_WARNING && !from_gdb) {
 		char esc[2100];
 		json_escape(esc, sizeof esc, clean, o);
 		event_emit(c->bench, avr->cycle, c->index, "warn", "what=simavr msg=%s", esc);
@@ -94,7 +101,7 @@ static void usage(void)
 {
 	fprintf(stderr,
 			"usage: simbench [--socket PATH] [--quantum-cyc N] [--pty] [--log FILE] [--log-level N]\n"
-			"                [--watchdog-s S]\n"
+			"                [--watchdog-s S] [--gdb CHIP[=PORT]]...\n"
 			"                --gateway ELF --transmitter ELF --rim ELF\n"
 			"                [--rim-fl ELF] [--rim-fr ELF] [--rim-rl ELF] [--rim-rr ELF]\n");
 }
@@ -106,8 +113,10 @@ int main(int argc, char **argv)
 	unsigned long long quantum = DEFAULT_QUANTUM_CYC;
 	int with_pty = 0;
 	double watchdog_s = WATCHDOG_DEFAULT_WINDOW_S;
+	const char *gdb_arg[BENCH_MAX_CHIPS];
+	int n_gdb = 0;
 	enum { O_SOCKET = 1, O_QUANTUM, O_PTY, O_LOG, O_GW, O_TX, O_RIM, O_FL, O_FR, O_RL, O_RR,
-		O_DEAD_HOOK, O_LOG_LEVEL, O_WATCHDOG };
+		O_DEAD_HOOK, O_LOG_LEVEL, O_WATCHDOG, O_GDB };
 	static const struct option opts[] = {
 		{ "socket", required_argument, 0, O_SOCKET },
 		{ "quantum-cyc", required_argument, 0, O_QUANTUM },
@@ -115,6 +124,7 @@ int main(int argc, char **argv)
 		{ "log", required_argument, 0, O_LOG },
 		{ "log-level", required_argument, 0, O_LOG_LEVEL },
 		{ "watchdog-s", required_argument, 0, O_WATCHDOG },
+		{ "gdb", required_argument, 0, O_GDB },
 		{ "gateway", required_argument, 0, O_GW },
 		{ "transmitter", required_argument, 0, O_TX },
 		{ "rim", required_argument, 0, O_RIM },
@@ -166,6 +176,13 @@ int main(int argc, char **argv)
 		case O_RL: elf[4] = optarg; break;
 		case O_RR: elf[5] = optarg; break;
 		case O_DEAD_HOOK: memhook_disabled_for_test = 1; break;
+		case O_GDB:
+			if (n_gdb == BENCH_MAX_CHIPS) {
+				fprintf(stderr, "FATAL msg=\"--gdb: at most one per chip\"\n");
+				return 2;
+			}
+			gdb_arg[n_gdb++] = optarg;
+			break;
 		default: usage(); return 2;
 		}
 	}
@@ -197,6 +214,26 @@ int main(int argc, char **argv)
 	char err[2048];
 	if (board_create(b, elf, with_pty, err, sizeof err))
 		fatal("%s", err);
+	for (int i = 0; i < n_gdb; i++) {
+		char name[32];
+		const char *eq = strchr(gdb_arg[i], '=');
+		size_t nl = eq ? (size_t)(eq - gdb_arg[i]) : strlen(gdb_arg[i]);
+		snprintf(name, sizeof name, "%.*s", (int)(nl < sizeof name ? nl : sizeof name - 1),
+				gdb_arg[i]);
+		int ci = board_chip_by_name(b, name);
+		if (ci < 0)
+			fatal("--gdb %s: no chip '%s' (chips: gateway, transmitter, rim_fl, rim_fr, rim_rl, "
+					"rim_rr)", gdb_arg[i], name);
+		long port = 0;
+		if (eq) {
+			char *end;
+			port = strtol(eq + 1, &end, 10);
+			if (!eq[1] || *end || port < 0 || port > 65535)
+				fatal("--gdb %s: the port is a number 0..65535 (0: any free one)", gdb_arg[i]);
+		}
+		if (gdb_attach(b, &b->chip[ci], (int)port, 1, err, sizeof err))
+			fatal("--gdb %s: %s", gdb_arg[i], err);
+	}
 	events_flush_before(b, 0);
 	if (watchdog_start(b, watchdog_s, log_path ? log_path : "stderr"))
 		fatal("cannot start the progress watchdog thread");

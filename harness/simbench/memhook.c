@@ -13,9 +13,10 @@
  * real STS/LDS instructions on a scratch ATmega128RFA1, that the binding is
  * live: the bench refuses to run with a dead radio.
  *
- * Outside the handler's range both functions do what simavr 1.6's own do:
- * wrap addresses past RAMEND with a warning, honour gdb watchpoints, and
- * store to/load from avr->data.
+ * Both functions do what simavr 1.6's own do: wrap addresses past RAMEND with
+ * a warning, honour gdb watchpoints (in the handler's range as well: simavr's
+ * would not see those accesses at all), and outside the handler's range store
+ * to/load from avr->data. gdb.c reports the I/O registers' accesses.
  */
 #include <stdlib.h>
 #include <string.h>
@@ -23,6 +24,7 @@
 #include <simavr/sim_gdb.h>
 #include <simavr/sim_core.h>
 #include "trx24.h"
+#include "gdb.h"
 
 int memhook_disabled_for_test;
 static unsigned long hook_writes, hook_reads;
@@ -37,14 +39,15 @@ static void __attribute__((noinline, cold)) watch_write_slow(avr_t *avr, uint16_
 				avr->pc, v, addr, addr % (avr->ramend + 1));
 		addr = addr % (avr->ramend + 1);
 	}
+	/* before the handler: a watchpoint on a TRX24 register is reported too */
+	if (avr->gdb)
+		avr_gdb_handle_watchpoints(avr, addr, GDB_ACCESS_WRITE);
 	chip_t *c = chip_of(avr);
 	if (c && c->xio.write && addr >= c->xio.lo && addr <= c->xio.hi && !memhook_disabled_for_test) {
 		hook_writes++;
 		c->xio.write(c->xio.ctx, addr, v);
 		return;
 	}
-	if (avr->gdb)
-		avr_gdb_handle_watchpoints(avr, addr, AVR_GDB_WATCH_WRITE);
 	avr->data[addr] = v;
 }
 
@@ -56,13 +59,13 @@ static uint8_t __attribute__((noinline, cold)) watch_read_slow(avr_t *avr, uint1
 				avr->pc, addr, addr % (avr->ramend + 1));
 		addr = addr % (avr->ramend + 1);
 	}
+	if (avr->gdb)
+		avr_gdb_handle_watchpoints(avr, addr, GDB_ACCESS_READ);
 	chip_t *c = chip_of(avr);
 	if (c && c->xio.read && addr >= c->xio.lo && addr <= c->xio.hi && !memhook_disabled_for_test) {
 		hook_reads++;
 		return c->xio.read(c->xio.ctx, addr);
 	}
-	if (avr->gdb)
-		avr_gdb_handle_watchpoints(avr, addr, AVR_GDB_WATCH_READ);
 	return avr->data[addr];
 }
 

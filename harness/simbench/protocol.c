@@ -31,12 +31,14 @@
 #include "gpio.h"
 #include "uart.h"
 #include "spi.h"
+#include "gdb.h"
 #include "watchdog.h"
 
 #define MAX_CLIENTS        16
 #define CMD_MAX            8192
 #define CLIENT_BACKLOG_MAX (256u << 20)
 #define MAX_RUN_CYC        (BENCH_F_CPU_HZ * 3600ull)   /* one virtual hour per command */
+#define GDB_IDLE_POLL_MS   10        /* how soon an idle bench answers avr-gdb */
 
 typedef struct client {
 	int in_fd, out_fd;
@@ -177,11 +179,18 @@ void protocol_hello(bench_t *b, char *buf, size_t len)
 	for (int i = 0; i < b->nchips && o < len; i++)
 		o += snprintf(buf + o, len - o, "%s%s", i ? "," : "", b->chip[i].name);
 	if (o < len)
-		snprintf(buf + o, len - o,
+		o += snprintf(buf + o, len - o,
 				" f_cpu_hz=%u quantum_cyc=%llu trx_hook=%s t_cyc=%llu pid=%d",
 				BENCH_F_CPU_HZ, (unsigned long long)b->quantum_cyc,
 				b->trx_hook_live ? "live" : "dead", (unsigned long long)b->t_cyc,
 				(int)getpid());
+	/* gdb=rim_fl:1234,gateway:1235: the chips with a gdb server (gdb.c) */
+	for (int i = 0, first = 1; i < b->nchips && o < len; i++)
+		if (gdb_port(&b->chip[i])) {
+			o += snprintf(buf + o, len - o, "%s%s:%d", first ? " gdb=" : ",", b->chip[i].name,
+					gdb_port(&b->chip[i]));
+			first = 0;
+		}
 }
 
 static int parse_u64(const char *s, uint64_t *v)
@@ -731,13 +740,27 @@ static int execute(bench_t *b, client_t *cl, char *line)
 			reply(cl, "OK owner=none you=%d", me);
 		else
 			reply(cl, "OK owner=%d you=%d", clock_owner, me);
+	} else if (!strcmp(cmd, "gdb")) {
+		chip_t *c;
+		uint64_t port = 0;
+		if (argc < 2 || argc > 3 || (argc == 3 && parse_u64(argv[2], &port))) {
+			reply_err(cl, "usage: gdb <chip> [<tcp port>, 0 or none: any free one]");
+			return 0;
+		}
+		if (!(c = chip_arg(b, cl, argv[1])))
+			return 0;
+		if (gdb_attach(b, c, port > 65535 ? -1 : (int)port, 0, buf, sizeof buf)) {
+			reply_err(cl, buf);
+			return 0;
+		}
+		reply(cl, "OK chip=%s port=%d", c->name, gdb_port(c));
 	} else if (!strcmp(cmd, "quit")) {
 		reply(cl, "OK bye");
 		return 1;
 	} else {
 		snprintf(buf, sizeof buf, "unknown command '%s' (hello, chips, run, run_until, pin, "
 				"adc, uart, sub, stats, clock, can_tx, can_cfg, can_inject, can_status, air_cfg, "
-				"air_link, power_cut, reset, quit)", cmd);
+				"air_link, power_cut, reset, gdb, quit)", cmd);
 		reply_err(cl, buf);
 	}
 	return 0;
@@ -804,8 +827,9 @@ int protocol_serve_stdio(bench_t *b, int in_fd, int out_fd)
 	out_flush_blocking(cl);
 	while (cl->open && !stop_requested) {
 		struct pollfd p = { .fd = in_fd, .events = POLLIN };
-		if (poll(&p, 1, 200) < 0 && errno != EINTR)
+		if (poll(&p, 1, gdb_any(b) ? GDB_IDLE_POLL_MS : 200) < 0 && errno != EINTR)
 			break;
+		gdb_poll_idle(b);
 		if (p.revents & (POLLIN | POLLHUP | POLLERR))
 			if (read_client(b, cl))
 				break;
@@ -852,11 +876,12 @@ int protocol_serve_socket(bench_t *b, const char *path)
 					.events = POLLIN | (clients[i].out_len ? POLLOUT : 0) };
 			map[np++] = i;
 		}
-		if (poll(p, (nfds_t)np, 200) < 0) {
+		if (poll(p, (nfds_t)np, gdb_any(b) ? GDB_IDLE_POLL_MS : 200) < 0) {
 			if (errno == EINTR)
 				continue;
 			break;
 		}
+		gdb_poll_idle(b);
 		for (int k = 0; k < np && !quit; k++) {
 			if (!p[k].revents)
 				continue;

@@ -1,7 +1,8 @@
 # The trigger chain's build, bench and tests.
 #
 #   make flash-sim   set up what is missing, build, start the simulated bench
-#                    (live, paced to the wall clock and bridged to vcan0, where vcan0 exists)
+#                    (live, paced to the wall clock and bridged to vcan0, where vcan0 exists;
+#                    GDB=rim_fl: that chip waits for avr-gdb, docs/debugging.md)
 #   make test        the whole suite (starts its own benches)
 #   make flash-hw BOARD=gateway|transmitter|rim   program a real board with avrdude (docs/hil.md)
 #
@@ -25,7 +26,7 @@ BUILD_ID     := $(shell git -C $(ROOT) describe --always --dirty 2>/dev/null || 
 
 APT_PACKAGES := gcc-avr avr-libc binutils-avr simavr libsimavr-dev libelf-dev \
                 pkg-config gcc make python3 python3-venv \
-                qemu-system-x86 busybox-static kmod cpio xz-utils can-utils avrdude valgrind
+                qemu-system-x86 busybox-static kmod cpio xz-utils can-utils avrdude valgrind gdb-avr
 SUDO         := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 BENCH_DIR    := harness/simbench
@@ -76,14 +77,18 @@ $(BENCH_BIN): $(BENCH_SRC) $(BENCH_HDR) Makefile | apt-deps
 # virtual-time bench. Then `pytest --bench live` runs the black-box tests on it.
 TIME_SCALE   ?= 1.0
 CAN_CHANNEL  ?= vcan0
+# GDB=rim_fl (or rim_fl=1236,gateway): those chips wait for avr-gdb at their reset
+# vector; flash-sim prints the avr-gdb line to type (docs/debugging.md)
+GDB          ?=
+SIM_GDB      := $(if $(GDB),--gdb $(GDB))
 
 flash-sim: deps firmware simbench
 	@if $(PY) -c 'import socket, sys; s = socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW); s.bind((sys.argv[1],))' \
 	    $(CAN_CHANNEL) 2>/dev/null; then \
-	  $(PY) -m harness sim start --live --can-channel $(CAN_CHANNEL) --time-scale $(TIME_SCALE); \
+	  $(PY) -m harness sim start --live --can-channel $(CAN_CHANNEL) --time-scale $(TIME_SCALE) $(SIM_GDB); \
 	else \
 	  echo "flash-sim: no $(CAN_CHANNEL) here (no SocketCAN, or no such interface: make vcan); starting the virtual-time bench"; \
-	  $(PY) -m harness sim start; \
+	  $(PY) -m harness sim start $(SIM_GDB); \
 	fi
 
 stop-sim: venv

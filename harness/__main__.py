@@ -20,7 +20,7 @@ import contextlib
 import sys
 
 from . import sim
-from .bench import Bench, BenchError
+from .bench import Bench, BenchError, gdb_command_line, parse_gdb_option
 
 
 def _images(pairs: list[str]) -> dict:
@@ -31,6 +31,18 @@ def _images(pairs: list[str]) -> dict:
             raise BenchError(f"--image expects CHIP=ELF, got {p!r}")
         out[chip] = path
     return out
+
+
+def _gdb_arg(p) -> None:
+    p.add_argument("--gdb", action="append", metavar="CHIP[=PORT]",
+                   help="a gdb server for CHIP on 127.0.0.1:PORT (default 1234 + its place: gateway 1234, "
+                        "rim_fl 1236); the chip waits for avr-gdb at its reset vector (docs/debugging.md)")
+
+
+def _say_gdb(bench: Bench) -> None:
+    for chip, port in bench.gdb_ports.items():
+        print(f"{chip} waits for avr-gdb: {gdb_command_line(port, bench.images[chip])}",
+              file=sys.stderr, flush=True)
 
 
 def _live_args(p) -> None:
@@ -83,6 +95,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="pace the bench to the wall clock and bridge its CAN bus (default socketcan vcan0)")
     _live_args(s)
     s.add_argument("--json", action="store_true", help="status: the state as JSON (ptys, live stats)")
+    _gdb_arg(s)
 
     lv = sub.add_parser("live", help="the live pacer: pace a running bench, bridge its CAN bus")
     lv.add_argument("--socket", default=None, help="the bench's socket (default: the one of make flash-sim)")
@@ -96,6 +109,7 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--kinds", default="all", help="comma-separated event kinds, or all")
     t.add_argument("--can-log", metavar="FILE", help="log the CAN bus (format by suffix: .log = candump)")
     t.add_argument("--mirror", metavar="CHANNEL", help="mirror the CAN bus to SocketCAN, e.g. vcan0")
+    _gdb_arg(t)
 
     i = sub.add_parser("inspect", help="DBC-driven view of a CAN bus or a log file")
     i.add_argument("log", nargs="?", help="a log file (any python-can format); else a live bus")
@@ -113,6 +127,7 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("scenario", help="a scenario file (TOML, docs/scenarios.md)")
     r.add_argument("--json", metavar="OUT", help="write the summary JSON here")
     r.add_argument("--report", metavar="DIR", help="plots, VCD and the CAN log into DIR")
+    _gdb_arg(r)
 
     bm = sub.add_parser("benchmark", help="bench speed, the simavr baseline, throughput, latency")
     bm.add_argument("--json", metavar="OUT", help="write the figures here")
@@ -139,7 +154,7 @@ def main(argv: list[str] | None = None) -> int:
                 st = sim.start(_images(args.image), args.quantum_cyc, pty=not args.no_pty, live=args.live,
                                can_interface=args.can_interface, can_channel=args.can_channel,
                                can_bitrate=args.can_bitrate, time_scale=args.time_scale,
-                               step_ms=args.step_ms)
+                               step_ms=args.step_ms, gdb=parse_gdb_option(args.gdb))
                 print(sim.describe(st))
             elif args.action == "stop":
                 sim.stop(quiet=args.quiet)
@@ -154,7 +169,9 @@ def main(argv: list[str] | None = None) -> int:
                     print(sim.describe(st) if st else "no bench running")
                 return 0 if st else 3
         elif args.cmd == "trace":
-            with Bench(_images(args.image), keep_events=False) as b, contextlib.ExitStack() as stack:
+            with Bench(_images(args.image), keep_events=False, gdb=parse_gdb_option(args.gdb)) as b, \
+                    contextlib.ExitStack() as stack:
+                _say_gdb(b)
                 if args.can_log:
                     from .buslog import BusLog
                     stack.enter_context(BusLog(b, args.can_log))
@@ -242,7 +259,8 @@ def _run(args) -> int:
         task = bar.add_task(sc.name, total=sc.duration_s)
         progress = lambda t, end: bar.update(task, completed=t)  # noqa: E731
     try:
-        summary = cosim.run(sc, report_dir=Path(args.report) if args.report else None, progress=progress)
+        summary = cosim.run(sc, report_dir=Path(args.report) if args.report else None, progress=progress,
+                            gdb=parse_gdb_option(args.gdb), on_bench=_say_gdb)
     finally:
         if progress:
             bar.stop()

@@ -87,6 +87,24 @@ def gdb_args(gdb: Mapping[str, int] | None) -> list[str]:
     return out
 
 
+GDB_BASE_PORT = 1234       # simavr's and avr-gdb's habit; chip i of the board gets 1234 + i
+
+
+def parse_gdb_option(values: Iterable[str]) -> dict[str, int]:
+    """--gdb CHIP[=PORT] (repeated, or comma-separated) -> {chip: port}; without a
+    port, 1234 + the chip's place in the board (gateway 1234 ... rim_rr 1239)."""
+    out: dict[str, int] = {}
+    for value in values or []:
+        for item in filter(None, str(value).split(",")):
+            chip, sep, port = item.partition("=")
+            if chip not in paths.CHIPS:
+                raise BenchError(f"--gdb {item}: unknown chip {chip!r}: chips are {', '.join(paths.CHIPS)}")
+            if sep and not port.isdigit():
+                raise BenchError(f"--gdb {item}: the port is a number 0..65535 (0: any free one)")
+            out[chip] = int(port) if sep else GDB_BASE_PORT + paths.CHIPS.index(chip)
+    return out
+
+
 def parse_gdb_ports(text: str) -> dict[str, int]:
     """hello's gdb=rim_fl:1234,gateway:1235 -> {chip: port}"""
     out = {}
@@ -250,6 +268,7 @@ class Bench:
         self.keep_events = keep_events
         self.t_cyc = 0
         self.last_stop = "time"
+        self.last_gdb_paused_s = 0.0
         self._closed = False
         self._listeners: list = []
 
@@ -400,6 +419,8 @@ class Bench:
 
         reply = self.command(f"run {n}" + (f" stop={stop}" if stop else ""), collect)
         self.last_stop = reply.get("stopped", "time")
+        # wall seconds the run waited while a chip was halted in avr-gdb
+        self.last_gdb_paused_s = float(reply.get("gdb_paused_s", 0.0))
         return new
 
     def run_until(self, t_s: float | None = None, *, t_cyc: int | None = None, on_event=None) -> list[Event]:

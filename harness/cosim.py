@@ -182,11 +182,11 @@ class Timeline:
 
 
 class CoSim:
-    def __init__(self, sc: Scenario, bench: Bench | None = None, progress=None):
+    def __init__(self, sc: Scenario, bench: Bench | None = None, progress=None, gdb: dict | None = None):
         self.sc = sc
         self.plant = build_plant(sc, venting=True)
         self._own_bench = bench is None
-        self.bench = bench or Bench()
+        self.bench = bench or Bench(gdb=gdb)
         self.progress = progress
         self.counter = {"SNS_Object": 0, "ESC_VehicleDynamics": 0}
         self.opened: dict[str, float] = {}
@@ -362,11 +362,16 @@ def bus_summary(sim: CoSim) -> dict:
             "radio": {"frames": len(air), "lost": len(lost)}}
 
 
-def run(sc: Scenario, *, report_dir: Path | None = None, progress=None, keep: list | None = None) -> dict:
+def run(sc: Scenario, *, report_dir: Path | None = None, progress=None, keep: list | None = None,
+        gdb: dict | None = None, on_bench=None) -> dict:
     """Run the scenario and its baseline; the summary. ``keep``: a list that gets
-    the finished CoSim (its plant and the bench's events) for further analysis."""
+    the finished CoSim (its plant and the bench's events) for further analysis.
+    ``gdb``: {chip: port} of chips that wait for avr-gdb (Bench(gdb=)); ``on_bench``
+    is called with the bench before it runs."""
     t_wall = time.perf_counter()
-    sim = CoSim(sc, progress=progress)
+    sim = CoSim(sc, progress=progress, gdb=gdb)
+    if on_bench:
+        on_bench(sim.bench)
     log = None
     try:
         if report_dir is not None:

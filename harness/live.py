@@ -70,6 +70,7 @@ class LiveStats:
     lag_s: float = 0.0             # wall seconds behind the schedule, now
     max_lag_s: float = 0.0         # ... the most so far (wall seconds)
     slipped_s: float = 0.0         # wall seconds given up by re-anchoring
+    gdb_paused_s: float = 0.0      # wall seconds a chip was halted in avr-gdb (re-anchored, no lag)
     running: bool = True
     # [unix second, max lag in it, slipped in it] for the last LAG_HISTORY_S seconds:
     # a client measuring over a window takes the lag of that window, not of the run
@@ -200,6 +201,13 @@ class LiveBridge:
                 if should_stop is not None and should_stop():
                     break
                 b.run(cycles=self.step_cyc if end_cyc is None else min(self.step_cyc, end_cyc - b.t_cyc))
+                if b.last_gdb_paused_s:
+                    # a chip was halted in avr-gdb: virtual time stood still, so
+                    # the schedule moves on by the pause (docs/debugging.md)
+                    self._wall0 += b.last_gdb_paused_s
+                    self.stats.gdb_paused_s += b.last_gdb_paused_s
+                    self._log(f"live: halted in avr-gdb for {b.last_gdb_paused_s:.3f} s (wall); schedule "
+                              f"re-anchored at t={b.t_s:.3f} s virtual")
                 if first:
                     # the first run pays the bench's warm-up (page faults, caches): not a lag
                     first = False

@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 from . import paths
-from .bench import Bench, BenchError
+from .bench import Bench, BenchError, gdb_args, gdb_command_line, parse_gdb_ports
 from .live import check_time_scale, read_stats
 
 SOCKET_PATH_MAX = 100       # sockaddr_un.sun_path is 108 bytes on Linux
@@ -96,7 +96,8 @@ def check_live_bus(interface: str, channel: str, bitrate: int | None = None) -> 
 
 def start(images: dict | None = None, quantum_cyc: int | None = None, pty: bool = True, *,
           live: bool = False, can_interface: str = "socketcan", can_channel: str = "vcan0",
-          can_bitrate: int | None = None, time_scale: float = 1.0, step_ms: float | None = None) -> dict:
+          can_bitrate: int | None = None, time_scale: float = 1.0, step_ms: float | None = None,
+          gdb: dict | None = None) -> dict:
     if live:
         time_scale = check_time_scale(time_scale)
         if step_ms is not None and not 0.05 <= step_ms <= 100:
@@ -122,6 +123,7 @@ def start(images: dict | None = None, quantum_cyc: int | None = None, pty: bool 
         argv += ["--quantum-cyc", str(quantum_cyc)]
     if pty:
         argv.append("--pty")
+    argv += gdb_args(gdb)       # each such chip waits for avr-gdb at its reset vector
     with open(log, "ab") as logf:
         proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=logf, stderr=logf,
                                 start_new_session=True)
@@ -146,6 +148,7 @@ def start(images: dict | None = None, quantum_cyc: int | None = None, pty: bool 
     st = {"pid": proc.pid, "socket": str(sock), "log": str(log),
           "images": {k: str(v) for k, v in chosen.items()},
           "ptys": {c["chip"]: c.get("pty0") for c in info["chips_detail"] if c.get("pty0")},
+          "gdb": parse_gdb_ports(str(info.get("gdb", ""))),
           "started": time.strftime("%Y-%m-%dT%H:%M:%S")}
     if live:
         try:
@@ -209,4 +212,7 @@ def describe(st: dict) -> str:
         lines.insert(1, "  virtual time: it advances only when a client runs it")
     for chip, pty in st.get("ptys", {}).items():
         lines.append(f"  {chip:<12} USART0 on {pty}")
+    for chip, port in st.get("gdb", {}).items():
+        lines.append(f"  {chip:<12} halted for avr-gdb on 127.0.0.1:{port}: "
+                     f"{gdb_command_line(port, st['images'][chip])}")
     return "\n".join(lines)

@@ -140,3 +140,47 @@ def test_gdb_errors_are_one_line():
         assert "gateway has halted" in msg and "cannot attach" in msg and "\n" not in msg, msg
         assert b.gdb_attach("rim_fl") > 0     # a chip that runs: fine, and it is not halted
         b.run(0.001)
+
+
+PAUSE_WALL_S = 1.0              # how long the avr-gdb below keeps rim_fl halted (its `shell sleep`)
+LIVE_TIME_SCALE = 0.25
+LIVE_VIRTUAL_S = 0.2
+
+
+def test_live_pacer_re_anchors_after_a_halt_in_gdb():
+    """A chip halted in avr-gdb holds virtual time: the bench reports the wall
+    time it waited (run's gdb_paused_s) and the live pacer moves its schedule on
+    by it, instead of counting a lag it would then give up (slip) or burst to
+    catch up."""
+    import can
+
+    from harness.live import LiveBridge, RESYNC_S
+    assert PAUSE_WALL_S > RESYNC_S
+    with Bench(keep_events=False, gdb={"rim_fl": 0}) as bench, \
+            can.Bus(interface="virtual", channel="gdb-live") as bus:
+        # halted at reset until avr-gdb continues; then a halt in the main loop
+        g = gdb(bench.gdb_ports["rim_fl"], RIM_ELF, "break valve_poll",
+                "continue", "delete", f"shell sleep {PAUSE_WALL_S}")
+        st = LiveBridge(bench, bus, time_scale=LIVE_TIME_SCALE).run(virtual_s=LIVE_VIRTUAL_S)
+    out = g.communicate()[0]
+    assert "Breakpoint 1, valve_poll" in out, out
+    assert st.gdb_paused_s >= PAUSE_WALL_S, st
+    assert st.slipped_s == 0, st          # the pause was not taken for a lag
+
+
+def test_trace_cli_with_gdb_prints_the_line_and_the_same_trace():
+    import re
+    import sys
+    cmd = [sys.executable, "-m", "harness", "trace", "--seconds", "0.02"]
+    plain = subprocess.run(cmd, capture_output=True, text=True, cwd=str(paths.ROOT), check=True).stdout
+    p = subprocess.Popen(cmd + ["--gdb", "rim_fl=0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, cwd=str(paths.ROOT))
+    line = p.stderr.readline()
+    m = re.match(r"rim_fl waits for avr-gdb: avr-gdb -ex 'target remote :(\d+)' (\S+rim\.elf)$", line.strip())
+    assert m, line
+    g = gdb(int(m.group(1)), m.group(2), "p $pc", "continue")
+    out, err = p.communicate()
+    assert p.returncode == 0, err
+    g_out = g.communicate()[0]
+    assert "<__vectors>" in g_out, g_out        # halted at the reset vector
+    assert out == plain and out.count("\n") > 10

@@ -11,10 +11,12 @@
  * at the port asked for, so that the port-in-use error is ours, in one line.
  *
  * simavr polls its server from its own run loop, which sleeps in wall time and
- * lets a core jump past any boundary; the lockstep (lockstep.c) keeps its loop
- * and calls the server before every instruction pass of a chip with a server
- * (one instruction per pass: a pass stops at the same instruction boundary as a
- * burst would, so the trace is the same). While a chip is halted - a
+ * lets a core jump past any boundary; the lockstep (lockstep.c) keeps its loop,
+ * asks the server once a quantum (requests, ^C, a connection) and before an
+ * instruction where a breakpoint is or after a step; while breakpoints are set
+ * it runs that chip one instruction per pass (a pass stops at the same
+ * instruction boundary as a burst would, so the trace is the same; a watchpoint
+ * ends a burst after its instruction). While a chip is halted - a
  * breakpoint, a watchpoint, a step done, ^C, a fresh connection - the bench
  * waits right there: the chips before it in the order stand at the quantum's
  * end, the others at its start, no plant or client runs (virtual time is the one
@@ -34,6 +36,7 @@
 #include <stdio.h>
 #include <string.h>
 #include <sys/socket.h>
+#include <time.h>
 #include <unistd.h>
 #include <simavr/sim_avr.h>
 #include <simavr/sim_gdb.h>
@@ -47,14 +50,24 @@
 #define R_SREG_ADDR          0x5F
 #define IO_FIRST_ADDR        0x20
 
-/* The head of simavr 1.6's avr_gdb_t (sim_gdb.c): checked at attach (avr and
- * the listening descriptor found by its address), used for the descriptors
- * only. */
+/* simavr 1.6's avr_gdb_t (sim_gdb.c; 0x318 bytes, as its avr_gdb_init
+ * allocates): checked at attach (avr, and the listening descriptor found by its
+ * address); the lockstep reads the descriptors and the breakpoint list, so that
+ * it asks the server only where a breakpoint is, not before every instruction
+ * (a select() each: the chip ran 20 times slower). */
+#define SIMAVR_GDB_WATCH_LIMIT 32
+struct simavr_gdb_points {
+	uint32_t len;
+	struct { uint32_t addr, size, kind; } points[SIMAVR_GDB_WATCH_LIMIT];   /* by addr */
+};
 struct simavr_gdb_head {
 	avr_t *avr;
 	int listen;
 	int s;           /* the connection, -1 without */
+	struct simavr_gdb_points breakpoints, watchpoints;
 };
+#define SIMAVR_GDB_SIZE 0x318
+_Static_assert(sizeof(struct simavr_gdb_head) == SIMAVR_GDB_SIZE, "simavr 1.6's avr_gdb_t");
 
 struct io_orig {
 	avr_io_read_t r;
@@ -74,6 +87,21 @@ static struct gdb_chip {
 } gs[BENCH_MAX_CHIPS];
 
 static int n_attached;
+static double paused_s;
+
+static double wall_now(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	return ts.tv_sec + ts.tv_nsec * 1e-9;
+}
+
+double gdb_take_paused_s(void)
+{
+	double p = paused_s;
+	paused_s = 0;
+	return p;
+}
 
 int gdb_any(const bench_t *b)
 {
@@ -189,12 +217,14 @@ static void serve_all(bench_t *b, int timeout_ms)
 static void pause_while_halted(bench_t *b)
 {
 	enum bench_activity was = watchdog_activity(ACT_GDB_PAUSE);
+	double w0 = wall_now();
 	while (any_halted(b)) {
 		for (int i = 0; i < b->nchips; i++)
 			if (b->chip[i].avr->gdb && halted(b->chip[i].avr->state))
 				log_waiting(b, &b->chip[i]);
 		serve_all(b, GDB_PAUSE_POLL_MS);
 	}
+	paused_s += wall_now() - w0;
 	watchdog_activity(was);
 }
 
@@ -205,10 +235,38 @@ void gdb_hold(bench_t *b)
 		pause_while_halted(b);
 }
 
-void gdb_before_pass(bench_t *b, chip_t *c)
+static int breakpoint_at(const struct simavr_gdb_head *h, uint32_t pc)
+{
+	for (uint32_t i = 0; i < h->breakpoints.len && i < SIMAVR_GDB_WATCH_LIMIT; i++) {
+		if (h->breakpoints.points[i].addr == pc)
+			return 1;
+		if (h->breakpoints.points[i].addr > pc)
+			return 0;
+	}
+	return 0;
+}
+
+int gdb_single(const chip_t *c)
+{
+	const struct simavr_gdb_head *h = (const struct simavr_gdb_head *)c->avr->gdb;
+	return h->breakpoints.len > 0 || gs[c->index].stepping;
+}
+
+void gdb_poll(bench_t *b, chip_t *c)
 {
 	service(c, 0);
 	if (halted(c->avr->state))
+		pause_while_halted(b);
+}
+
+void gdb_before_pass(bench_t *b, chip_t *c)
+{
+	avr_t *avr = c->avr;
+	/* the server's own test, where it would stop: a step done, a breakpoint */
+	if (avr->state == cpu_StepDone
+			|| (avr->state == cpu_Running && breakpoint_at(head_of(c), avr->pc)))
+		service(c, 0);
+	if (halted(avr->state))
 		pause_while_halted(b);
 }
 

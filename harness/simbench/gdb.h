@@ -26,11 +26,16 @@ int  gdb_any(const bench_t *b);
 
 /* The lockstep's hooks (lockstep.c), only for chips with a server. */
 void gdb_hold(bench_t *b);                 /* at a quantum boundary: wait while a chip is halted */
-void gdb_before_pass(bench_t *b, chip_t *c);
+void gdb_poll(bench_t *b, chip_t *c);      /* once a quantum: avr-gdb's requests, ^C */
+void gdb_before_pass(bench_t *b, chip_t *c);  /* a breakpoint, a step done: halt */
+int  gdb_single(const chip_t *c);          /* one instruction per pass (breakpoints set, a step) */
 /* after a pass of the chip's loop: executed = an instruction ran in it,
  * watch_hit = a gdb watchpoint stopped the core during it */
 void gdb_after_pass(chip_t *c, int executed, int watch_hit);
 void gdb_chip_failed(chip_t *c);
+/* wall seconds the bench has waited for avr-gdb since the last call (a run
+ * reports them: the live pacer re-anchors its schedule by that much) */
+double gdb_take_paused_s(void);
 /* between commands: answer avr-gdb (the bench is idle, no chip runs) */
 void gdb_poll_idle(bench_t *b);
 

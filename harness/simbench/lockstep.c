@@ -213,7 +213,7 @@ static void chip_step(bench_t *b, chip_t *c)
 {
 	avr_t *avr = c->avr;
 	if (avr->gdb)
-		gdb_before_pass(b, c);      /* avr-gdb, once a quantum even asleep (gdb.c) */
+		gdb_poll(b, c);             /* avr-gdb, once a quantum even asleep (gdb.c) */
 	/* Most quanta find a chip asleep with nothing due before the quantum end
 	 * (no timer, no pending interrupt, power on): it sleeps through, exactly
 	 * what one pass of the loop below does. */
@@ -282,7 +282,8 @@ static void chip_step(bench_t *b, chip_t *c)
 			avr_cycle_timer_slot_p head = avr->cycle_timers.timer;
 			if (head && head->when < stop)
 				stop = head->when;
-			avr->run_cycle_count = stop > avr->cycle && !with_gdb ? stop - avr->cycle : 1;
+			avr->run_cycle_count = stop > avr->cycle && !(with_gdb && gdb_single(c))
+					? stop - avr->cycle : 1;
 			new_pc = avr_run_one(avr);
 			executed = 1;
 			if (avr->state == cpu_Stopped) {

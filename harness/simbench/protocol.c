@@ -232,6 +232,7 @@ static void cmd_run(bench_t *b, client_t *cl, uint64_t t_end, int stop_can)
 		failed_before[i] = b->chip[i].status != CHIP_OK;
 	canbus_t *bus = canbus_of(b);
 	int stopped_can = 0;
+	gdb_take_paused_s();
 	if (stop_can && bus) {
 		canbus_watch_frames(bus);
 		while (b->t_cyc < t_end) {
@@ -259,11 +260,17 @@ static void cmd_run(bench_t *b, client_t *cl, uint64_t t_end, int stop_can)
 			return;
 		}
 	}
+	/* how long avr-gdb held the bench in this run (gdb.c): not a lag of the
+	 * bench, the live pacer re-anchors by it */
+	char paused[48] = "";
+	double p = gdb_take_paused_s();
+	if (p > 0)
+		snprintf(paused, sizeof paused, " gdb_paused_s=%.3f", p);
 	if (stop_can)
-		reply(cl, "OK t_cyc=%llu stopped=%s", (unsigned long long)b->t_cyc,
-				stopped_can ? "can" : "time");
+		reply(cl, "OK t_cyc=%llu stopped=%s%s", (unsigned long long)b->t_cyc,
+				stopped_can ? "can" : "time", paused);
 	else
-		reply(cl, "OK t_cyc=%llu", (unsigned long long)b->t_cyc);
+		reply(cl, "OK t_cyc=%llu%s", (unsigned long long)b->t_cyc, paused);
 }
 
 static int hexval(char c)

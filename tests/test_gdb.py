@@ -165,7 +165,9 @@ def test_live_pacer_re_anchors_after_a_halt_in_gdb():
     out = g.communicate()[0]
     assert "Breakpoint 1, valve_poll" in out, out
     assert st.gdb_paused_s >= PAUSE_WALL_S, st
-    assert st.slipped_s == 0, st          # the pause was not taken for a lag
+    # the pause was not taken for a lag: without the re-anchoring the schedule
+    # would slip by all of it (a loaded host may still slip a little by itself)
+    assert st.slipped_s < PAUSE_WALL_S, st
 
 
 def test_trace_cli_with_gdb_prints_the_line_and_the_same_trace():

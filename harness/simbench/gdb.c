@@ -45,6 +45,7 @@
 
 #define GDB_LISTEN_BACKLOG   1
 #define GDB_PAUSE_POLL_MS    100
+#define GDB_RUN_POLL_CYC     (BENCH_F_CPU_HZ / 1000)   /* 1 ms of virtual time */
 #define R_SPL_ADDR           0x5D
 #define R_SPH_ADDR           0x5E
 #define R_SREG_ADDR          0x5F
@@ -83,6 +84,7 @@ static struct gdb_chip {
 	int stepping;         /* a step asked for: halt after the next instruction */
 	int told_failed;      /* the failed chip's notice was sent for this connection */
 	int waiting_noted;    /* the "waits for avr-gdb" line was logged */
+	uint64_t next_poll_cyc;
 	struct io_orig orig[MAX_IOs];
 } gs[BENCH_MAX_CHIPS];
 
@@ -230,7 +232,6 @@ static void pause_while_halted(bench_t *b)
 
 void gdb_hold(bench_t *b)
 {
-	serve_all(b, 0);
 	if (any_halted(b))
 		pause_while_halted(b);
 }
@@ -254,6 +255,12 @@ int gdb_single(const chip_t *c)
 
 void gdb_poll(bench_t *b, chip_t *c)
 {
+	/* a running chip hears from avr-gdb only ^C: once a virtual millisecond is
+	 * soon enough, and a select() every quantum cost the bench 9x its speed */
+	struct gdb_chip *g = &gs[c->index];
+	if (c->avr->cycle < g->next_poll_cyc && !halted(c->avr->state))
+		return;
+	g->next_poll_cyc = c->avr->cycle + GDB_RUN_POLL_CYC;
 	service(c, 0);
 	if (halted(c->avr->state))
 		pause_while_halted(b);

@@ -186,3 +186,17 @@ def test_trace_cli_with_gdb_prints_the_line_and_the_same_trace():
     g_out = g.communicate()[0]
     assert "<__vectors>" in g_out, g_out        # halted at the reset vector
     assert out == plain and out.count("\n") > 10
+
+
+def test_gdb_on_a_chip_that_halts_shows_where_and_says_why():
+    elf = str(paths.test_image("sleep_cli"))
+    with Bench({"gateway": elf}, gdb={"gateway": 0}) as b:
+        g = gdb(b.gdb_ports["gateway"], elf, "continue", "p $pc", "continue")
+        with pytest.raises(ChipError) as exc:
+            b.run(0.05)
+        assert exc.value.status == "halt"
+        out = g.communicate()[0]      # the idle bench answers avr-gdb
+    # the stop at the halting sleep, then the one-line reason on continue
+    assert "in main () at test/sleep_cli/main.c" in out and "sleep_cpu();" in out, out
+    assert ("bench: gateway has halted: sleep with interrupts disabled: the core can never wake up; "
+            "it does not run on") in out, out

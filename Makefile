@@ -104,8 +104,10 @@ profile: deps firmware simbench
 sim-status: venv
 	@$(PY) -m harness sim status
 
+# on every core (pytest-xdist); TEST_JOBS=0 runs it in one process, TEST_JOBS=N in N
+TEST_JOBS    ?= auto
 test: deps firmware simbench
-	@$(PY) -m pytest
+	@$(PY) -m pytest -n $(TEST_JOBS)
 
 # The QEMU guest with real SocketCAN (vcan0) for tests/live: a Debian kernel
 # and a busybox initramfs in build/guest (docs/guest.md). Quick once built.

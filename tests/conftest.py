@@ -1,6 +1,15 @@
-"""Shared fixtures: every test gets a fresh bench of its own."""
+"""Shared fixtures: every test gets a fresh bench of its own.
+
+`make test` runs the suite on every core (pytest-xdist, ``-n auto``): each
+worker process runs the session fixtures once, so anything they build in
+build/ is made under one lock (``run_make``); every bench has its own
+socketpair, and a test that needs a file or a state folder takes it from
+``tmp_path`` (or names it after its xdist worker).
+"""
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import subprocess
 
 import pytest
@@ -14,12 +23,37 @@ def _built() -> bool:
     return all(p.exists() for p in needed)
 
 
+@contextlib.contextmanager
+def _make_lock():
+    """One make at a time in this build tree: the xdist workers (and a second
+    pytest) would otherwise write the same objects at once, or rewrite a shared
+    object that another worker has loaded."""
+    paths.BUILD.mkdir(parents=True, exist_ok=True)
+    with open(paths.BUILD / ".make.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)          # released when the file closes
+        yield
+
+
+def run_make(*args: str, **kw) -> subprocess.CompletedProcess:
+    """``make ARGS`` under the build tree's lock (make is incremental: the
+    first worker builds, the others find it up to date)."""
+    with _make_lock():
+        return subprocess.run(["make", "--no-print-directory", *args], check=True, **kw)
+
+
+@pytest.fixture(scope="session", name="run_make")
+def run_make_fixture():
+    """``run_make`` for a test module's own build step."""
+    return run_make
+
+
 @pytest.fixture(scope="session", autouse=True)
 def built_images():
     """Build the firmware and the bench if a user runs pytest before make."""
-    if not _built():
-        subprocess.run(["make", "-C", str(paths.ROOT), "--no-print-directory", "firmware", "simbench"],
-                       check=True)
+    with _make_lock():
+        if not _built():
+            subprocess.run(["make", "-C", str(paths.ROOT), "--no-print-directory", "firmware", "simbench"],
+                           check=True)
     return paths.FIRMWARE
 
 
@@ -27,9 +61,8 @@ def built_images():
 def gateway_host_lib(built_images):
     """firmware/Makefile's gateway-host target: the gateway's pure logic (E2E,
     acceptance checks) as a host shared object; its path."""
-    subprocess.run(["make", "-C", str(paths.ROOT / "firmware"), "--no-print-directory", "gateway-host",
-                    f"BUILD={paths.FIRMWARE}", f"BUILD_ID={paths.build_id()}"],
-                   check=True, capture_output=True)
+    run_make("-C", str(paths.ROOT / "firmware"), "gateway-host", f"BUILD={paths.FIRMWARE}",
+             f"BUILD_ID={paths.build_id()}", capture_output=True)
     return paths.FIRMWARE / "host" / "libgateway_logic.so"
 
 

@@ -25,6 +25,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import os
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -99,7 +100,7 @@ def _cached(name: str, what: str, compute):
     if what not in entry:
         entry[what] = compute()
         CACHE_DIR.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(f".tmp{id(entry)}")
+        tmp = path.with_suffix(f".tmp{os.getpid()}")     # xdist workers share the cache
         tmp.write_text(json.dumps(entry))
         tmp.replace(path)
     return entry[what]

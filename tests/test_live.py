@@ -107,8 +107,10 @@ def test_a_bad_time_scale_is_refused(bad):
 
 
 def _cli(*args: str) -> subprocess.CompletedProcess:
-    # a state folder of its own: never the bench of the user's `make flash-sim`
-    env = dict(os.environ, TRIGGER_CHAIN_SIM_DIR=str(paths.BUILD / "test-live-cli"))
+    # a state folder of its own: never the bench of the user's `make flash-sim`,
+    # nor another xdist worker's (a `sim start` replaces the bench in its folder)
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
+    env = dict(os.environ, TRIGGER_CHAIN_SIM_DIR=str(paths.BUILD / f"test-live-cli-{worker}"))
     return subprocess.run([sys.executable, "-m", "harness", *args], capture_output=True, text=True, env=env,
                           cwd=paths.ROOT, timeout=120)
 

@@ -86,10 +86,11 @@ def trigger(event=1, mask=0x0F, copies=3, index=0) -> bytes:
 
 
 @pytest.fixture(scope="session")
-def lib():
-    # make is incremental: always bring the library up to date
-    subprocess.run(["make", "-C", str(paths.ROOT / "firmware"), "--no-print-directory", "-s",
-                    f"BUILD={paths.FIRMWARE}", "host"], check=True, stdout=subprocess.DEVNULL)
+def lib(run_make):
+    # make is incremental: always bring the library up to date (under the build
+    # tree's lock: the xdist workers share build/)
+    run_make("-C", str(paths.ROOT / "firmware"), "-s", f"BUILD={paths.FIRMWARE}", "host",
+             stdout=subprocess.DEVNULL)
     L = ctypes.CDLL(str(LIB_PATH))
     u8p = ctypes.c_char_p
     L.h_crc16_ccitt_false.restype = ctypes.c_uint16

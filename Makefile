@@ -107,7 +107,7 @@ sim-status: venv
 # on every core (pytest-xdist); TEST_JOBS=0 runs it in one process, TEST_JOBS=N in N
 TEST_JOBS    ?= auto
 test: deps firmware simbench
-	@$(PY) -m pytest -n $(TEST_JOBS)
+	@$(PY) -m pytest -n $(TEST_JOBS) --dist loadgroup
 
 # The QEMU guest with real SocketCAN (vcan0) for tests/live: a Debian kernel
 # and a busybox initramfs in build/guest (docs/guest.md). Quick once built.

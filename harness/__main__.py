@@ -9,6 +9,8 @@
                                                DBC-driven view of a bus or a log
     python -m harness run SCENARIO.toml [--json OUT] [--report DIR]
     python -m harness benchmark [--json OUT] [--quick]
+    python -m harness sweep SWEEP.toml [--workers N] [--scheduler ADDR] [--out DIR] [--resume]
+                                               runs over the operating space on Dask (docs/sweeps.md)
     python -m harness tester selftest|arm|disarm|reset-counters|set-calibration [--param N]
                              [-i IF -c CH | --context NAME] [--key K] [--fv-file F]
                                                an authenticated TST_Command, and the answer
@@ -118,6 +120,9 @@ def main(argv: list[str] | None = None) -> int:
     bm.add_argument("--json", metavar="OUT", help="write the figures here")
     bm.add_argument("--quick", action="store_true", help="a smoke test within about a minute")
 
+    from .sweep import cli as sweep_cli
+    sweep_cli.add_parser(sub)
+
     te = sub.add_parser("tester", help="send an authenticated TST_Command and show the gateway's answer")
     te.add_argument("command", choices=["selftest", "arm", "disarm", "reset-counters", "set-calibration"])
     te.add_argument("--param", type=lambda x: int(x, 0), default=None,
@@ -174,6 +179,8 @@ def main(argv: list[str] | None = None) -> int:
             return benchmark.main(args.json, args.quick)
         elif args.cmd == "tester":
             return _tester(args)
+        elif args.cmd == "sweep":
+            return sweep_cli.main(args)
     except (BenchError, FileNotFoundError, ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

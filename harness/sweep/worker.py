@@ -1,0 +1,106 @@
+"""One run of a sweep, in a Dask worker process.
+
+A worker is a long-lived single-threaded process: the imports (scipy, cantools,
+the DBC), the plant's fitted models and anything else a module caches stay
+loaded from one run to the next; each run gets a fresh bench (a new simbench
+process is about 4 ms, against seconds for the run: docs/sweeps.md
+"Throughput" has the figures). ``run_task`` never raises for a run's own
+failure (a chip crash, a plant error, a bad image): the failure is the row's
+``error``, and the sweep goes on.
+"""
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import socket
+import time
+import traceback
+from pathlib import Path
+
+from .. import cosim, paths, scenario
+from . import judge as judging
+
+ROW_META = ("run", "key", "build_id", "outcome", "passed", "reasons", "error", "wall_s", "worker")
+
+
+def flatten(prefix: str, value, out: dict) -> dict:
+    """Nested dicts to dotted columns; lists as JSON text (a column is a scalar)."""
+    if isinstance(value, dict):
+        for k, v in value.items():
+            flatten(f"{prefix}.{k}" if prefix else str(k), v, out)
+    elif isinstance(value, (list, tuple)):
+        out[prefix] = json.dumps(list(value))
+    else:
+        out[prefix] = value
+    return out
+
+
+def inputs(values: dict) -> dict:
+    cols = {}
+    for section, keys in values.items():
+        for k, v in keys.items():
+            flatten(f"in.{section + '.' if section else ''}{k}", v, cols)
+    return cols
+
+
+@contextlib.contextmanager
+def _images(images: dict):
+    """The run's replaced images as the project's defaults, for this run only
+    (the worker is single-threaded; harness.bench.Bench reads them at start)."""
+    saved = dict(paths.DEFAULT_IMAGES)
+    try:
+        paths.DEFAULT_IMAGES.update({c: Path(p) for c, p in images.items()})
+        yield
+    finally:
+        paths.DEFAULT_IMAGES.clear()
+        paths.DEFAULT_IMAGES.update(saved)
+
+
+def _where(exc: BaseException) -> str:
+    tb = traceback.extract_tb(exc.__traceback__)
+    if not tb:
+        return ""
+    f = tb[-1]
+    return f" (at {Path(f.filename).name}:{f.lineno})"
+
+
+def run_task(task: dict) -> dict:
+    """Run one sweep run (spec.Run.task) and return its row."""
+    t0 = time.perf_counter()
+    row: dict = {"run": task["index"], "key": task["key"], "build_id": worker_build_id(),
+                 "worker": f"{socket.gethostname()}:{os.getpid()}"}
+    row.update({f"axis.{k}": v for k, v in task["point"].items()})
+    sc = scenario.parse(task["toml"], f"run {task['index']}")
+    row.update(inputs(sc.values))
+    row.update({f"in.image.{c}": p for c, p in task["images"].items()})
+    try:
+        if row["build_id"] != task["build_id"]:
+            raise RuntimeError(f"this worker's firmware is build {row['build_id']}, the sweep's "
+                               f"{task['build_id']}")
+        keep: list = []
+        with _images(task["images"]):
+            summary = cosim.run(sc, keep=keep)
+        j = task["judge"]
+        window = judging.decision_window(keep[0], sc, j["band_m"]) if j["window"] else None
+        row.update(judging.verdict(summary, sc, window, j))
+        if window is not None:
+            row["window_oracle_calls"] = window.oracle_calls
+        summary = dict(summary)
+        summary.pop("scenario", None)
+        summary.pop("wall_time_s", None)
+        row.update(flatten("out", summary, {}))
+        row["error"] = None
+    except Exception as exc:          # the run's failure is its row, never the sweep's end
+        msg = str(exc).splitlines()[0] if str(exc) else ""
+        row.update(outcome="failed", passed=False, reasons="", error=f"{type(exc).__name__}: {msg}{_where(exc)}")
+    row["wall_s"] = round(time.perf_counter() - t0, 4)
+    return row
+
+
+def worker_build_id() -> str:
+    """For the client's check that every worker runs the same firmware."""
+    try:
+        return paths.build_id()
+    except FileNotFoundError:
+        return f"none ({paths.FIRMWARE / 'build_id.txt'} is missing)"

@@ -13,7 +13,11 @@ Measures, in one run on this machine (docs/performance.md says how and why):
    wall time spent in the bench, in the plant and in the harness;
 4. the trigger latency distribution (issue 6): CCRs 50 km/h with 50 % CAN load
    and no radio loss over many runs, the sensor's phase varied from run to run;
-   median, 99th percentile and maximum per wheel and of the slowest wheel.
+   median, 99th percentile and maximum per wheel and of the slowest wheel;
+5. sweep throughput (docs/sweeps.md): ccrs_50 runs (closed loop plus baseline,
+   the sensor's phase varied) per wall minute on the embedded Dask cluster with
+   1 and 2 workers, the scaling efficiency, and the same runs each as a fresh
+   ``python -m harness run`` process (what a worker's reuse saves).
 
 Wall-clock figures depend on the machine and its load; they are reported, not
 asserted (the test suite checks virtual-time figures only), together with the
@@ -29,7 +33,9 @@ import platform
 import shutil
 import statistics
 import subprocess
+import sys
 import time
+from pathlib import Path
 
 from . import cosim, paths, scenario
 from .bench import Bench, ChipError, F_CPU_HZ
@@ -177,14 +183,44 @@ def latency(runs: int, load: float = 0.5, loss: float = 0.0) -> dict:
     return out
 
 
+def sweep_throughput(runs: int, workers: int) -> dict:
+    """``runs`` ccrs_50 runs as a sweep on an embedded cluster of ``workers``:
+    runs per wall minute from the first submission to the last row (the
+    cluster's start is not in it; each worker's first run, with its imports, is)."""
+    import io
+    import tempfile
+
+    from .sweep import engine, spec
+    text = (f'name = "benchmark"\nbase = "ccrs_50"\n[axes]\n'
+            f'obstacle.gap_m = {{from = 55.56, to = {55.56 + (runs - 1) * 0.0137!r}, step = 0.0137}}\n')
+    sw = spec.parse(text, "<benchmark sweep>")
+    with tempfile.TemporaryDirectory(prefix="sweep-benchmark-") as d:
+        s = engine.run(sw, Path(d), workers=workers, tty=False, stream=io.StringIO())
+    return {"runs": len(sw.runs), "runs_per_wall_min": s["runs_per_wall_min"], "failed": s["counts"]["failed"]}
+
+
+def fresh_process_throughput(runs: int) -> dict:
+    """The same runs, each a new ``python -m harness run`` process: nothing reused."""
+    import tempfile
+    t0 = time.perf_counter()
+    base = (scenario.LIBRARY / "ccrs_50.toml").read_text()
+    with tempfile.TemporaryDirectory(prefix="sweep-benchmark-") as d:
+        for k in range(runs):
+            f = Path(d) / f"r{k}.toml"
+            f.write_text(base.replace("gap_m = 55.56", f"gap_m = {55.56 + k * 0.0137!r}"))
+            subprocess.run([sys.executable, "-m", "harness", "run", str(f)], check=True,
+                           stdout=subprocess.DEVNULL, cwd=paths.ROOT)
+    return {"runs_per_wall_min": round(60 * runs / (time.perf_counter() - t0), 2)}
+
+
 #: what a run measures: bench seconds (project images, busy images) per speed
 #: figure, the simavr baseline or not, the closed-loop scenarios (None: the
 #: whole library), latency runs, and whether the 10 % loss latency runs too
 PRESETS = {
     "full": {"speed_s": (5.0, 2.0), "simavr": True, "scenarios": None, "latency_runs": 200,
-             "latency_loss10": True},
+             "latency_loss10": True, "sweep_runs": 24, "fresh_runs": 6},
     "quick": {"speed_s": (0.5, 0.2), "simavr": False, "scenarios": ["ccrs_50", "nt_ghost_frame"],
-              "latency_runs": 3, "latency_loss10": False},
+              "latency_runs": 3, "latency_loss10": False, "sweep_runs": 4, "fresh_runs": 2},
 }
 
 #: the unit suffixes a figure's key ends with (tests/test_benchmark.py checks)
@@ -221,6 +257,19 @@ def run(quick: bool = False, progress=print, preset: dict | None = None) -> dict
     out.update(_latency_keys("latency_", latency(p["latency_runs"])))
     if p["latency_loss10"]:
         out.update(_latency_keys("latency_loss10_", latency(p["latency_runs"], loss=0.1)))
+    if p.get("sweep_runs"):
+        rate = {}
+        for n in (1, 2):
+            progress(f"sweep throughput, {n} worker(s)")
+            st = sweep_throughput(p["sweep_runs"], n)
+            rate[n] = st["runs_per_wall_min"]
+            out[f"sweep_{n}worker{'s' if n > 1 else ''}_runs_per_wall_min"] = rate[n]
+            out[f"sweep_{n}worker{'s' if n > 1 else ''}_failed_runs_count"] = st["failed"]
+        out["sweep_runs_count"] = p["sweep_runs"]
+        out["sweep_scaling_efficiency_ratio"] = round(rate[2] / (2 * rate[1]), 3)
+        progress("the same runs as fresh processes")
+        out["sweep_fresh_process_runs_per_wall_min"] = fresh_process_throughput(p["fresh_runs"])["runs_per_wall_min"]
+        out["sweep_fresh_process_runs_count"] = p["fresh_runs"]
     out.update(_loadavg("end"))
     out["benchmark_wall_s"] = round(time.perf_counter() - t0, 1)
     return out

@@ -38,6 +38,7 @@ CLI_NAMES = {"arm": "Arm", "disarm": "Disarm", "reset-counters": "ResetCounters"
 ANSWER_WAIT_S = 0.25
 HIL_FV_FILE = paths.BUILD / "hil" / "tester_fv.json"
 E2E_MODULO = 16
+COUNTER_MAX = 255              # GW_RejectCounters' 8-bit signals saturate here
 
 
 def next_fv(path: Path) -> int:
@@ -78,6 +79,7 @@ class Answer:
     self_test: dict | None = None       # GW_SelfTest, for SelfTest
     self_test_ms: float | None = None   # its time after the command
     notes: list[str] = field(default_factory=list)
+    counters_after: dict | None = None  # ResetCounters: the judged counters after it
 
     @property
     def ok(self) -> bool:
@@ -149,6 +151,40 @@ class Tester:
                 and (after is None or m.timestamp > after)
                 and (not dbc.data_ids(msg_def) or dbc.e2e_ok(msg_def, bytes(m.data)))]
 
+    def _judge(self, ans: Answer, name: str, before: dict, after: dict) -> None:
+        """Accepted or refused, from GW_RejectCounters before and after the command.
+        The counters saturate at 255 (firmware/gateway/gw_frames.c) and ResetCounters
+        sets them to 0: a difference is signed, never taken modulo 256."""
+        judged = ("GWC_BadCounter", "GWC_BadCrc", "GWC_OutOfRange")
+        d = {sig: int(after[sig]) - int(before[sig]) for sig in judged}
+        went_down = [sig for sig in judged if d[sig] < 0]
+        saturated = [sig for sig in judged if int(before[sig]) >= COUNTER_MAX]
+        fv = ans.fv
+        if d["GWC_BadCounter"] > 0:
+            ans.refusal = (f"E2E alive counter {fv % E2E_MODULO} out of sequence (GWC_BadCounter "
+                           f"+{d['GWC_BadCounter']}): {self.fv_file} was reset or edited, or another tester "
+                           "used the bus; the gateway takes this counter as its new reference, so the next "
+                           "command passes E2E")
+        elif d["GWC_BadCrc"] > 0:
+            ans.refusal = f"wrong MAC: another key, or a frame damaged after its CRC (GWC_BadCrc +{d['GWC_BadCrc']})"
+        elif d["GWC_OutOfRange"] > 0:
+            ans.refusal = (f"freshness value {fv} outside the gateway's window (GWC_OutOfRange "
+                           f"+{d['GWC_OutOfRange']}): not after the last it accepted, or more than 128 ahead "
+                           f"of it; set the FV in {self.fv_file} just past the gateway's (its console "
+                           "prints `auth fv=`)")
+        if ans.refusal:
+            ans.accepted = False
+        elif went_down and name != "ResetCounters":
+            ans.notes.append(f"GW_RejectCounters went down ({', '.join(went_down)}): the gateway reset "
+                             "them or restarted meanwhile; acceptance not known")
+        elif saturated:
+            ans.notes.append(f"{', '.join(saturated)} at {COUNTER_MAX} (saturated): a refusal would not "
+                             "show; acceptance not known (reset-counters first)")
+        else:
+            ans.accepted = True
+            if name == "ResetCounters":
+                ans.counters_after = {sig: int(after[sig]) for sig in judged}
+
     def command(self, name: str, param: int = 0) -> Answer:
         if name not in COMMANDS:
             raise BenchError(f"unknown command {name!r}: the DBC has {', '.join(COMMANDS)}")
@@ -165,20 +201,7 @@ class Tester:
         ans = Answer(name, fv)
         c1 = self._decode(COUNTERS, after, t_sent)
         if c0 and c1:
-            def delta(sig):
-                return (c1[-1][1][sig] - c0[-1][1][sig]) % 256
-            d_mac, d_fv, d_ctr = delta("GWC_BadCrc"), delta("GWC_OutOfRange"), delta("GWC_BadCounter")
-            ans.accepted = not (d_mac or d_fv or d_ctr)
-            if d_ctr:
-                ans.refusal = (f"E2E alive counter {fv % E2E_MODULO} out of sequence (GWC_BadCounter +1): "
-                               f"{self.fv_file} was reset or edited, or another tester used the bus; the "
-                               "gateway takes this counter as its new reference, so the next command passes E2E")
-            elif d_mac:
-                ans.refusal = "wrong MAC: another key, or a frame damaged after its CRC (GWC_BadCrc +1)"
-            elif d_fv:
-                ans.refusal = (f"freshness value {fv} outside the gateway's window (GWC_OutOfRange +1): not "
-                               "after the last it accepted, or more than 128 ahead of it; set the FV in "
-                               f"{self.fv_file} just past the gateway's (its console prints `auth fv=`)")
+            self._judge(ans, name, c0[-1][1], c1[-1][1])
         else:
             ans.notes.append("no GW_RejectCounters on the bus: acceptance not known")
         st = self._decode(STATUS, after, t_sent)

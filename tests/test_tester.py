@@ -100,3 +100,21 @@ def test_cli_against_the_flash_sim_bench(tmp_path):
         assert r.returncode == 2 and "32 hex digits" in r.stderr and "Traceback" not in r.stderr
     finally:
         cli(env, "sim", "stop", "--quiet")
+
+
+def test_reset_counters_accepted_is_not_read_as_a_refusal(bench_bus, tmp_path):
+    """GW_RejectCounters saturate and ResetCounters sets them to 0: a fall from 1 to 0
+    is the reset taking effect, not 255 rejections (the tester read the deltas
+    modulo 256 and printed a literal '+1'). A reset with another key is refused."""
+    _, bus = bench_bus
+    fv = tmp_path / "fv.json"
+    t = tester.Tester(bus, fv)
+    for _ in range(2):
+        a = tester.Tester(bus, fv, key=b"not-the-key-0001").command("Arm")
+        assert not a.ok and a.refusal.endswith("(GWC_BadCrc +1)")
+    wrong = tester.Tester(bus, fv, key=b"not-the-key-0001").command("ResetCounters")
+    assert not wrong.ok and "wrong MAC" in wrong.refusal
+    r = t.command("ResetCounters")
+    assert r.ok and r.accepted and r.refusal is None, r.lines()
+    assert r.counters_after == {"GWC_BadCounter": 0, "GWC_BadCrc": 0, "GWC_OutOfRange": 0}
+    assert t.command("Arm").ok                      # and the next command is judged from 0

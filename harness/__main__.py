@@ -109,10 +109,16 @@ def main(argv: list[str] | None = None) -> int:
     i.add_argument("--live", dest="live", action="store_true", default=None, help="live table")
     i.add_argument("--plain", dest="live", action="store_false", help="plain text at the end")
 
-    r = sub.add_parser("run", help="run a scenario closed loop, then its baseline")
-    r.add_argument("scenario", help="a scenario file (TOML, docs/scenarios.md)")
-    r.add_argument("--json", metavar="OUT", help="write the summary JSON here")
-    r.add_argument("--report", metavar="DIR", help="plots, VCD and the CAN log into DIR")
+    r = sub.add_parser("run", help="run scenarios closed loop, then their baselines; judge each by its [expect]",
+                       description="Run each scenario closed loop (the plant and the six chips), then its "
+                                   "baseline without the system, and judge it by its [expect] section. "
+                                   "Exit 1 when a run contradicts its expectation. "
+                                   "Example: python -m harness run plant/scenarios/ --junit junit.xml")
+    r.add_argument("scenario", nargs="+", help="scenario files (TOML, docs/scenarios.md) or folders of them")
+    r.add_argument("--json", metavar="OUT", help="write the summary JSON here (several scenarios: all of them)")
+    r.add_argument("--report", metavar="DIR", help="plots, VCD, the CAN log and the air capture into DIR "
+                                                   "(several scenarios: DIR/<name>/)")
+    r.add_argument("--junit", metavar="FILE", help="JUnit XML, one test case per scenario (for CI)")
 
     bm = sub.add_parser("benchmark", help="bench speed, the simavr baseline, throughput, latency")
     bm.add_argument("--json", metavar="OUT", help="write the figures here")
@@ -228,29 +234,8 @@ def _tester(args) -> int:
 
 
 def _run(args) -> int:
-    import json
-    from pathlib import Path
-
-    from . import cosim, scenario
-
-    sc = scenario.load(args.scenario)
-    progress = None
-    if sys.stderr.isatty():
-        from rich.progress import Progress
-        bar = Progress(transient=True)
-        bar.start()
-        task = bar.add_task(sc.name, total=sc.duration_s)
-        progress = lambda t, end: bar.update(task, completed=t)  # noqa: E731
-    try:
-        summary = cosim.run(sc, report_dir=Path(args.report) if args.report else None, progress=progress)
-    finally:
-        if progress:
-            bar.stop()
-    text = json.dumps(summary, indent=2)
-    if args.json:
-        Path(args.json).write_text(text + "\n")
-    print(text)
-    return 0
+    from . import runs
+    return runs.main(args)
 
 
 def _inspect(args) -> int:

@@ -385,6 +385,9 @@ def run(sc: Scenario, *, report_dir: Path | None = None, progress=None, keep: li
         summary.update(bus_summary(sim))
         summary["virtual_time_s"] = round(sim.bench.t_s, 6)
         summary["wall_time_s"] = round(time.perf_counter() - t_wall, 3)
+        summary["complete"] = True
+        from .runs import verdict
+        summary["verdict"] = verdict(sc, summary)
         if report_dir is not None:
             from . import report
             report.write(sim, summary, report_dir)

@@ -20,7 +20,7 @@ import contextlib
 import sys
 
 from . import sim
-from .bench import Bench, BenchError
+from .bench import Bench, BenchError, check_kinds
 
 
 def _images(pairs: list[str]) -> dict:
@@ -160,6 +160,7 @@ def main(argv: list[str] | None = None) -> int:
                     print(sim.describe(st) if st else "no bench running")
                 return 0 if st else 3
         elif args.cmd == "trace":
+            kinds = None if args.kinds == "all" else check_kinds(k.strip() for k in args.kinds.split(","))
             with Bench(_images(args.image), keep_events=False) as b, contextlib.ExitStack() as stack:
                 if args.can_log:
                     from .buslog import BusLog
@@ -167,7 +168,6 @@ def main(argv: list[str] | None = None) -> int:
                 if args.mirror:
                     from .mirror import CanMirror
                     stack.enter_context(CanMirror(b, args.mirror))
-                kinds = None if args.kinds == "all" else set(args.kinds.split(","))
                 b.run(args.seconds, on_event=lambda e: (kinds is None or e.kind in kinds) and print(e.line))
         elif args.cmd == "live":
             return _live(args)

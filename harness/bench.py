@@ -26,6 +26,34 @@ from . import paths
 
 F_CPU_HZ = 16_000_000
 
+#: the kinds of event the bench emits (docs/protocol.md, the event tables)
+EVENT_KINDS = ("uart", "pin", "pwm", "spi", "input", "warn", "crash", "halt", "power", "reset", "eeprom",
+               "frame", "rx", "error", "state", "overload")
+#: event sources that are not chips: the CAN bus and the air
+BUS_SOURCES = ("can", "air")
+#: I/O ports per MCU and their widths: AT90CAN128 datasheet 1.1 "Pin Configurations" (ports A-F,
+#: PG4..PG0), ATmega128RFA1 datasheet 1.1 "Pin-out" (ports B, D-F, PG5..PG0)
+MCU_PORTS = {"at90can128": {"A": 8, "B": 8, "C": 8, "D": 8, "E": 8, "F": 8, "G": 5},
+             "atmega128rfa1": {"B": 8, "D": 8, "E": 8, "F": 8, "G": 6}}
+CHIP_MCU = {"gateway": "at90can128"}          # the others: ATmega128RFA1
+
+
+def chip_pins(chip: str) -> list[str]:
+    """The pin names of chip's MCU, e.g. ['B0', ..., 'G5']."""
+    ports = MCU_PORTS[CHIP_MCU.get(chip, "atmega128rfa1")]
+    return [f"{port}{bit}" for port, width in ports.items() for bit in range(width)]
+
+
+def check_kinds(kinds) -> set[str]:
+    """The event kinds asked for, each one the bench emits (else a BenchError listing them)."""
+    out = set(kinds)
+    bad = sorted(out - set(EVENT_KINDS))
+    if bad:
+        raise BenchError(f"unknown event kind{'s' if len(bad) > 1 else ''} {', '.join(map(repr, bad))}: "
+                         f"the bench emits {', '.join(EVENT_KINDS)}")
+    return out
+
+
 _FIELD = re.compile(r'(\w+)=("(?:[^"\\]|\\.)*"|\S+)')
 
 
@@ -426,18 +454,47 @@ class Bench:
     def chips(self) -> list[dict]:
         return self.command("chips").get("items", [])
 
+    @property
+    def chip_names(self) -> tuple[str, ...]:
+        chips = self.info.get("chips") if isinstance(getattr(self, "info", None), dict) else None
+        return tuple(str(chips).split(",")) if chips else tuple(getattr(self, "images", paths.CHIPS))
+
+    def _check_chip(self, chip: str, *, sources: bool = False) -> None:
+        valid = self.chip_names + (BUS_SOURCES if sources else ())
+        if chip not in valid:
+            raise BenchError(f"unknown chip {chip!r}: {'sources' if sources else 'chips'} are {', '.join(valid)}")
+
+    def _check_pin(self, chip: str, pin: str) -> str:
+        """'B5', 'PB5' or 'pb5' -> 'B5', a pin of chip's MCU (else a BenchError listing them)."""
+        self._check_chip(chip)
+        p = pin[1:] if len(pin) == 3 and pin[0] in "Pp" else pin
+        p = p.upper()
+        valid = chip_pins(chip)
+        if p not in valid:
+            ports = MCU_PORTS[CHIP_MCU.get(chip, "atmega128rfa1")]
+            raise BenchError(f"{chip} has no pin {pin!r}: its {CHIP_MCU.get(chip, 'atmega128rfa1').upper()} has "
+                             + ", ".join(f"{port}0-{port}{w - 1}" for port, w in ports.items()))
+        return p
+
     def select(self, kind: str | None = None, chip: str | None = None) -> list[Event]:
+        if kind is not None:
+            check_kinds([kind])
+        if chip is not None:
+            self._check_chip(chip, sources=True)
         return [e for e in self.events if (kind is None or e.kind == kind) and (chip is None or e.chip == chip)]
 
     def uart_lines(self, chip: str, port: int = 0) -> list[tuple[int, str]]:
+        self._check_chip(chip)
+        if port not in (0, 1):
+            raise BenchError(f"USART port {port!r}: the chips have USART0 and USART1 (0 or 1)")
         return [(e.t_cyc, str(e.fields["text"])) for e in self.select("uart", chip)
                 if int(e.fields.get("port", 0)) == port]
 
     def pin_edges(self, chip: str, pin: str) -> list[tuple[int, int | str]]:
-        pin = pin[1:] if len(pin) == 3 and pin[0] in "Pp" else pin
+        pin = self._check_pin(chip, pin)
         out = []
         for e in self.select("pin", chip):
-            if e.fields.get("pin") == pin.upper():
+            if e.fields.get("pin") == pin:
                 lv = e.fields["level"]
                 out.append((e.t_cyc, "z" if lv == "z" else int(lv)))
         return out

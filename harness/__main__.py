@@ -160,15 +160,7 @@ def main(argv: list[str] | None = None) -> int:
                     print(sim.describe(st) if st else "no bench running")
                 return 0 if st else 3
         elif args.cmd == "trace":
-            kinds = None if args.kinds == "all" else check_kinds(k.strip() for k in args.kinds.split(","))
-            with Bench(_images(args.image), keep_events=False) as b, contextlib.ExitStack() as stack:
-                if args.can_log:
-                    from .buslog import BusLog
-                    stack.enter_context(BusLog(b, args.can_log))
-                if args.mirror:
-                    from .mirror import CanMirror
-                    stack.enter_context(CanMirror(b, args.mirror))
-                b.run(args.seconds, on_event=lambda e: (kinds is None or e.kind in kinds) and print(e.line))
+            return _trace(args)
         elif args.cmd == "live":
             return _live(args)
         elif args.cmd == "inspect":
@@ -180,11 +172,61 @@ def main(argv: list[str] | None = None) -> int:
             return benchmark.main(args.json, args.quick)
         elif args.cmd == "tester":
             return _tester(args)
+    except BrokenPipeError:
+        _quiet_stdout()                 # `trace | head`: the reader has gone, end quietly
+        return 0
+    except KeyboardInterrupt:
+        print(f"{ap.prog} {args.cmd}: interrupted (Ctrl-C)", file=sys.stderr)
+        return 130
     except (BenchError, FileNotFoundError, ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    except BrokenPipeError:
-        return 0
+    return 0
+
+
+def _quiet_stdout() -> None:
+    """After a broken pipe: point stdout at /dev/null, so that the interpreter's final
+    flush does not print 'Exception ignored ... BrokenPipeError'."""
+    import os
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
+
+
+TRACE_STEP_S = 0.05      # a trace runs in steps of virtual time, so that Ctrl-C stops it within one
+
+
+def _trace(args) -> int:
+    from .bench import seconds_to_cycles
+
+    kinds = None if args.kinds == "all" else check_kinds(k.strip() for k in args.kinds.split(","))
+    if args.seconds is None or not args.seconds > 0:
+        raise BenchError(f"--seconds {args.seconds}: give a positive number of virtual seconds")
+    if args.can_log:
+        from .runs import check_output_file
+        check_output_file(args.can_log, "--can-log")
+    log = None
+    with Bench(_images(args.image), keep_events=False) as b, contextlib.ExitStack() as stack:
+        if args.can_log:
+            from .buslog import BusLog
+            log = stack.enter_context(BusLog(b, args.can_log))
+        if args.mirror:
+            from .mirror import CanMirror
+            stack.enter_context(CanMirror(b, args.mirror))
+        end = seconds_to_cycles(args.seconds)
+        step = seconds_to_cycles(TRACE_STEP_S)
+        show = (lambda e: print(e.line)) if kinds is None else (lambda e: e.kind in kinds and print(e.line))
+        try:
+            while b.t_cyc < end:
+                b.run(cycles=min(step, end - b.t_cyc), on_event=show)
+        except KeyboardInterrupt:
+            where = f"trace: interrupted (Ctrl-C) at {b.t_s:.6f} s of {args.seconds:g} s"
+            if log is not None:
+                where += f"; the CAN log so far is {log.mark_partial()}"
+            print(where, file=sys.stderr)
+            return 130
     return 0
 
 
@@ -268,7 +310,9 @@ def _inspect(args) -> int:
         ins = inspection.inspect_bus(db, bus, args.seconds, bitrate=bitrate, live=live)
     if not live:
         inspection.output(ins)
-    return 0
+    elif ins.interrupted:
+        print("interrupted (Ctrl-C): the table shows the frames so far", file=sys.stderr)
+    return 130 if ins.interrupted else 0
 
 
 if __name__ == "__main__":

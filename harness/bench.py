@@ -174,8 +174,10 @@ class Bench:
         if pty:
             argv.append("--pty")
         argv += list(extra_args)
+        # its own process group: a Ctrl-C in the terminal reaches Python only, which then
+        # closes the bench in order (the bench ends at the end of its stdin in any case)
         self._proc = subprocess.Popen(
-            argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE
+            argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, process_group=0
         )
         self._chan = _Channel(self._proc.stdout.fileno(), self._proc.stdin.fileno(), self._close_pipes)
         self._init_common(keep_events)

@@ -14,6 +14,12 @@ from .bench import Bench, Event
 from .can_interface import frame_event_to_message
 
 
+def partial_name(path) -> str:
+    """bus.log -> bus.partial.log: what an interrupted run leaves."""
+    root, ext = os.path.splitext(os.fspath(path))
+    return f"{root}.partial{ext}"
+
+
 class BusLog:
     """Writes every frame on the bench's bus, whoever sends it, until closed."""
 
@@ -38,6 +44,15 @@ class BusLog:
             self._bench.remove_listener(self._on_event)
             self._writer.stop()
             self._writer = None
+
+    def mark_partial(self) -> str:
+        """After an interrupted run: rename the closed log to <stem>.partial<suffix>
+        (still the same format, by its suffix); returns the new path."""
+        self.close()
+        new = partial_name(self.path)
+        os.replace(self.path, new)
+        self.path = new
+        return new
 
     def __enter__(self) -> "BusLog":
         return self

@@ -90,6 +90,7 @@ class Inspector:
         self.bits = 0
         self.t_first: float | None = None
         self.t_last: float | None = None
+        self.interrupted = False           # Ctrl-C ended the watch: the figures are of the frames so far
 
     def feed(self, msg: can.Message) -> None:
         if msg.is_error_frame:
@@ -181,6 +182,8 @@ class Inspector:
         load = self.bus_load
         out.append(f"frames {self.frames}, {self.elapsed_s:.3f} s, bus load "
                    f"{'-' if load is None else f'{load * 100:.1f} %'} at {self.bitrate} bit/s")
+        if self.interrupted:
+            out.append("interrupted (Ctrl-C): the figures are those of the frames so far")
         return "\n".join(out)
 
     def table(self):
@@ -227,23 +230,27 @@ def inspect_log(db, path: str | Path, bitrate: int = DEFAULT_BITRATE) -> Inspect
 
 def inspect_bus(db, bus: can.BusABC, seconds: float, *, bitrate: int = DEFAULT_BITRATE,
                 live: bool = False) -> Inspector:
-    """Read `bus` for `seconds`: virtual seconds on simbench, wall-clock ones elsewhere."""
+    """Read `bus` for `seconds` (0: until Ctrl-C): virtual seconds on simbench, wall-clock
+    ones elsewhere. Ctrl-C ends the watch early; the Inspector says so (``interrupted``)."""
     ins = Inspector(db, bitrate)
     bench = getattr(bus, "bench", None)
     clock = (lambda: bench.t_s) if bench is not None else time.monotonic
-    t_end = clock() + seconds
+    t_end = clock() + seconds if seconds else math.inf     # 0: until Ctrl-C
     if live:
         from rich.live import Live
         ctx = Live(ins.table(), refresh_per_second=4)
     else:
         ctx = contextlib.nullcontext()
-    with ctx as lv:
-        while clock() < t_end:
-            msg = bus.recv(timeout=min(RECV_STEP_S, max(0.0, t_end - clock())))
-            if msg is not None:
-                ins.feed(msg)
-            if lv is not None:
-                lv.update(ins.table())
+    try:
+        with ctx as lv:
+            while clock() < t_end:
+                msg = bus.recv(timeout=min(RECV_STEP_S, max(0.0, t_end - clock())))
+                if msg is not None:
+                    ins.feed(msg)
+                if lv is not None:
+                    lv.update(ins.table())
+    except KeyboardInterrupt:
+        ins.interrupted = True
     return ins
 
 

@@ -169,6 +169,9 @@ def main(argv: list[str] | None = None) -> int:
             return _run(args)
         elif args.cmd == "benchmark":
             from . import benchmark
+            if args.json:
+                from .runs import check_output_file
+                check_output_file(args.json, "--json")
             return benchmark.main(args.json, args.quick)
         elif args.cmd == "tester":
             return _tester(args)

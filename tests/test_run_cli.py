@@ -77,3 +77,23 @@ def test_several_files_and_a_folder_with_junit(tmp_path):
     assert cases["a_wrong"].find("failure").get("message").endswith("expected no trigger")
     assert cases["b_right"].find("failure") is None and cases["nt_standstill"].find("failure") is None
     assert cases["c_none"].find("properties/property").get("value") == "none"
+
+
+@pytest.mark.parametrize("option,target,fragment", [
+    ("--json", "/nonexistent/o.json", "--json /nonexistent/o.json: the folder /nonexistent does not exist"),
+    ("--junit", "{tmp}", "--junit {tmp}: is a folder, give a file name"),
+    ("--report", "{tmp}/afile", "--report {tmp}/afile: is a file, give a folder"),
+])
+def test_an_output_that_cannot_be_written_is_refused_before_the_run(tmp_path, option, target, fragment):
+    (tmp_path / "afile").write_text("")
+    target, fragment = target.format(tmp=tmp_path), fragment.format(tmp=tmp_path)
+    r = run(LIB / "nt_standstill.toml", option, target)
+    assert r.returncode == 2 and r.stdout == ""           # nothing ran: no summary
+    assert r.stderr == f"error: {fragment}" + r.stderr[len(fragment) + 7:] and r.stderr.count("\n") == 1
+
+
+def test_benchmark_and_trace_check_their_outputs_first():
+    for args in (["benchmark", "--json", "/nonexistent/b.json"],
+                 ["trace", "--can-log", "/nonexistent/bus.log"]):
+        r = subprocess.run([sys.executable, "-m", "harness", *args], cwd=paths.ROOT, capture_output=True, text=True)
+        assert r.returncode == 2 and r.stdout == "" and r.stderr.startswith(f"error: {args[1]} /nonexistent/")

@@ -102,9 +102,6 @@ def start(images: dict | None = None, quantum_cyc: int | None = None, pty: bool 
         if step_ms is not None and not 0.05 <= step_ms <= 100:
             raise BenchError(f"step {step_ms!r} ms is out of range [0.05, 100]")
         check_live_bus(can_interface, can_channel, can_bitrate)
-    if state() is not None:
-        stop(quiet=True)
-        print("replaced the running bench")
     if not paths.BENCH_BINARY.exists():
         raise BenchError(f"the bench is not built: {paths.BENCH_BINARY} is missing (run `make simbench`)")
     chosen = dict(paths.DEFAULT_IMAGES)
@@ -112,16 +109,24 @@ def start(images: dict | None = None, quantum_cyc: int | None = None, pty: bool 
     for chip, image in chosen.items():
         if not Path(image).exists():
             raise BenchError(f"{chip}: image not found: {image} (run `make firmware`)")
+    # check first, replace after: the same bench, started on pipes for a moment, refuses
+    # a wrong MCU, a file that is not an ELF or a quantum out of range with its own FATAL
+    # line, and the running bench is left alone
+    check_images(chosen, quantum_cyc)
+    if state() is not None:
+        stop(quiet=True)
+        print("replaced the running bench")
     paths.SIM_STATE_DIR.mkdir(parents=True, exist_ok=True)
     sock = _socket_path()
     log = paths.SIM_STATE_DIR / "bench.log"
     argv = [str(paths.BENCH_BINARY), "--socket", str(sock), "--log", str(log)]
     for chip, image in chosen.items():
         argv += [f"--{chip.replace('_', '-')}", str(image)]
-    if quantum_cyc:
+    if quantum_cyc is not None:
         argv += ["--quantum-cyc", str(quantum_cyc)]
     if pty:
         argv.append("--pty")
+    log_start = log.stat().st_size if log.exists() else 0
     with open(log, "ab") as logf:
         proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=logf, stderr=logf,
                                 start_new_session=True)
@@ -129,8 +134,7 @@ def start(images: dict | None = None, quantum_cyc: int | None = None, pty: bool 
     info = None
     while time.monotonic() < deadline:
         if proc.poll() is not None:
-            tail = log.read_text(errors="replace").strip().splitlines()[-3:]
-            raise BenchError("the bench did not start: " + " | ".join(tail))
+            raise BenchError("the bench did not start: " + _start_failure(log, log_start))
         if sock.exists():
             try:
                 with Bench.attach(sock, keep_events=False) as b:
@@ -155,6 +159,28 @@ def start(images: dict | None = None, quantum_cyc: int | None = None, pty: bool 
             raise
     paths.SIM_STATE_FILE.write_text(json.dumps(st, indent=2) + "\n")
     return st
+
+
+def check_images(images: dict, quantum_cyc: int | None) -> None:
+    """Start the bench on pipes with these images and quantum, and stop it: a BenchError
+    with the bench's own reason when it refuses them."""
+    if quantum_cyc is not None and quantum_cyc < 1:
+        raise BenchError(f"--quantum-cyc {quantum_cyc}: the quantum is a positive number of cycles "
+                         "(1..1000000; default 256, docs/protocol.md)")
+    Bench(images, quantum_cyc=quantum_cyc, keep_events=False).close()
+
+
+def _start_failure(log: Path, offset: int) -> str:
+    """The reason in the log written since offset: the bench's FATAL line, else the last lines."""
+    import re
+    with open(log, "rb") as f:
+        f.seek(offset)
+        lines = f.read().decode(errors="replace").strip().splitlines()
+    for line in lines:
+        m = re.search(r'FATAL msg=("(?:[^"\\]|\\.)*")', line)
+        if m:
+            return json.loads(m.group(1))
+    return " | ".join(lines[-3:])
 
 
 LIVE_STATS_FILE = paths.SIM_STATE_DIR / "live.json"

@@ -216,15 +216,10 @@ def load_dbc(path: str | Path) -> cantools.database.Database:
 
 
 def inspect_log(db, path: str | Path, bitrate: int = DEFAULT_BITRATE) -> Inspector:
-    p = Path(path)
-    if not p.exists():
-        raise FileNotFoundError(f"log not found: {p}")
+    from .buslog import read_log
     ins = Inspector(db, bitrate)
-    try:
-        for msg in can.LogReader(str(p)):
-            ins.feed(msg)
-    except ValueError as exc:
-        raise ValueError(f"{p}: {exc}") from None
+    for msg in read_log(path):          # LogError: the file, the line, the reason
+        ins.feed(msg)
     return ins
 
 

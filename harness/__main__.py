@@ -260,6 +260,9 @@ def _tester(args) -> int:
         bus = can.Bus(interface="simbench", receive_own_messages=True, node="tester")
     else:
         from .rig import open_bus, live_bench_info
+        if args.context:
+            from .can_interface import check_context
+            check_context(args.context)
         bus = open_bus(args.interface, args.channel, args.bitrate, args.context)
         info = live_bench_info()
         if info.channel and info.channel == (args.channel or "vcan0") and not args.context:
@@ -297,7 +300,9 @@ def _inspect(args) -> int:
     live = sys.stdout.isatty() if args.live is None else args.live
     kwargs = {}
     if args.context:
-        kwargs["context"] = args.context
+        from .can_interface import check_context
+        check_context(args.context)
+        kwargs["config_context"] = args.context
     else:
         kwargs["interface"] = args.interface or "simbench"
         if args.channel:

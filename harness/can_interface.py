@@ -184,3 +184,30 @@ class SimBenchBus(can.BusABC):
     @staticmethod
     def _detect_available_configs():
         return [{"interface": "simbench", "channel": "simbench"}]
+
+
+def check_context(context: str) -> dict:
+    """The settings of a python-can config context (a section of ~/.canrc, ~/can.conf,
+    /etc/can.conf or ~/.can), or a BenchError that says which files were read and
+    which contexts they have; python-can itself only says 'Unknown interface type "None"'."""
+    import configparser
+    import os
+
+    from can.util import CONFIG_FILES
+
+    from .bench import BenchError
+
+    cfg = configparser.ConfigParser()
+    files = [os.path.expanduser(p) for p in CONFIG_FILES]
+    try:
+        read = cfg.read(files)
+    except configparser.Error as exc:
+        raise BenchError(f"a python-can config file does not parse: {exc}") from None
+    if cfg.has_section(context):
+        settings = dict(cfg.items(context))
+        if "interface" not in settings and "bustype" not in settings:
+            raise BenchError(f"python-can config context {context!r} ({', '.join(read)}) names no interface")
+        return settings
+    have = f"; their contexts: {', '.join(cfg.sections())}" if cfg.sections() else ""
+    where = f"read {', '.join(read)}{have}" if read else f"none of {', '.join(files)} exists"
+    raise BenchError(f"python-can config context {context!r} not found ({where})")

@@ -296,7 +296,7 @@ def open_bus(interface: str | None, channel: str | None, bitrate: int | None, co
     """A python-can bus that hears its own frames (with their timestamps), or a one-line error."""
     kw: dict = {"receive_own_messages": True}
     if context:
-        kw["context"] = context
+        kw["config_context"] = context      # python-can >= 4.2 (the old 'context' is deprecated)
     else:
         kw["interface"] = interface or "socketcan"
         kw["channel"] = channel or "vcan0"

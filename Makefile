@@ -25,7 +25,7 @@ BUILD_ID     := $(shell git -C $(ROOT) describe --always --dirty 2>/dev/null || 
 
 APT_PACKAGES := gcc-avr avr-libc binutils-avr simavr libsimavr-dev libelf-dev \
                 pkg-config gcc make python3 python3-venv \
-                qemu-system-x86 busybox-static kmod cpio xz-utils can-utils avrdude valgrind
+                qemu-system-x86 busybox-static kmod cpio xz-utils can-utils avrdude valgrind tshark
 SUDO         := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 BENCH_DIR    := harness/simbench
@@ -49,6 +49,7 @@ apt-deps:
 	done; \
 	if [ -n "$$missing" ]; then \
 	  echo "installing apt packages:$$missing"; \
+	  echo "wireshark-common wireshark-common/install-setuid boolean false" | $(SUDO) debconf-set-selections; \
 	  $(SUDO) apt-get update -qq && \
 	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq --no-install-recommends $$missing; \
 	fi

@@ -96,6 +96,9 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--kinds", default="all", help="comma-separated event kinds, or all")
     t.add_argument("--can-log", metavar="FILE", help="log the CAN bus (format by suffix: .log = candump)")
     t.add_argument("--mirror", metavar="CHANNEL", help="mirror the CAN bus to SocketCAN, e.g. vcan0")
+    t.add_argument("--pcap", metavar="FILE", help="the air as pcap for Wireshark (IEEE 802.15.4 TAP), and "
+                                                  "beside it FILE's stem + .wireshark/, the key and address "
+                                                  "tables that check the MICs (docs/radio_protocol.md)")
 
     i = sub.add_parser("inspect", help="DBC-driven view of a CAN bus or a log file")
     i.add_argument("log", nargs="?", help="a log file (any python-can format); else a live bus")
@@ -207,10 +210,11 @@ def _trace(args) -> int:
     kinds = None if args.kinds == "all" else check_kinds(k.strip() for k in args.kinds.split(","))
     if args.seconds is None or not args.seconds > 0:
         raise BenchError(f"--seconds {args.seconds}: give a positive number of virtual seconds")
-    if args.can_log:
-        from .runs import check_output_file
-        check_output_file(args.can_log, "--can-log")
-    log = None
+    from .runs import check_output_file
+    for opt, path in (("--can-log", args.can_log), ("--pcap", args.pcap)):
+        if path:
+            check_output_file(path, opt)
+    log = air = None
     with Bench(_images(args.image), keep_events=False) as b, contextlib.ExitStack() as stack:
         if args.can_log:
             from .buslog import BusLog
@@ -218,6 +222,10 @@ def _trace(args) -> int:
         if args.mirror:
             from .mirror import CanMirror
             stack.enter_context(CanMirror(b, args.mirror))
+        if args.pcap:
+            from . import pcap
+            air = stack.enter_context(pcap.AirPcap(b, args.pcap))
+            pcap.write_wireshark_config(pcap.config_folder(args.pcap), pcap.vehicle_from_image(b.images["transmitter"]))
         end = seconds_to_cycles(args.seconds)
         step = seconds_to_cycles(TRACE_STEP_S)
         show = (lambda e: print(e.line)) if kinds is None else (lambda e: e.kind in kinds and print(e.line))
@@ -228,6 +236,8 @@ def _trace(args) -> int:
             where = f"trace: interrupted (Ctrl-C) at {b.t_s:.6f} s of {args.seconds:g} s"
             if log is not None:
                 where += f"; the CAN log so far is {log.mark_partial()}"
+            if air is not None:
+                where += f"; the air so far is {air.mark_partial()}"
             print(where, file=sys.stderr)
             return 130
     return 0

@@ -367,12 +367,15 @@ def run(sc: Scenario, *, report_dir: Path | None = None, progress=None, keep: li
     the finished CoSim (its plant and the bench's events) for further analysis."""
     t_wall = time.perf_counter()
     sim = CoSim(sc, progress=progress)
-    log = None
+    log = air = None
     try:
         if report_dir is not None:
+            from . import pcap
             from .buslog import BusLog
             report_dir.mkdir(parents=True, exist_ok=True)
             log = BusLog(sim.bench, report_dir / "can.log")
+            air = pcap.AirPcap(sim.bench, report_dir / "air.pcap")
+            pcap.write_wireshark_config(report_dir / "wireshark", pcap.vehicle_from_image(sim.bench.images["transmitter"]))
         sim.run()
         summary = {"scenario": sc.name}
         summary.update(analyse(sim))
@@ -397,4 +400,6 @@ def run(sc: Scenario, *, report_dir: Path | None = None, progress=None, keep: li
     finally:
         if log is not None:
             log.close()
+        if air is not None:
+            air.close()
         sim.close()

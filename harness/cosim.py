@@ -188,7 +188,7 @@ class CoSim:
         self._own_bench = bench is None
         self.bench = bench or Bench()
         self.progress = progress
-        self.counter = {"SNS_Object": 0, "ESC_VehicleDynamics": 0}
+        self.counter = {"SNS_Object": dbc.E2E_FIRST_COUNTER, "ESC_VehicleDynamics": dbc.E2E_FIRST_COUNTER}
         self.opened: dict[str, float] = {}
         self.timeline = Timeline()
         self.sensor_samples = []      # (t_s, sample) as sent

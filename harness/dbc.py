@@ -14,6 +14,9 @@ from . import paths
 DBC_PATH = paths.ROOT / "dbc" / "trigger_chain.dbc"
 E2E_ATTRIBUTE = "E2EDataIDs"
 E2E_COUNTER_MODULO = 16        # profile 2: a 4-bit counter in the low nibble of byte 1
+#: AUTOSAR E2E_P02Protect increments its counter (initially 0) before it writes it, so a
+#: stream's first frame carries 1 (firmware/common/e2e.h, E2E_P02_FIRST_COUNTER)
+E2E_FIRST_COUNTER = 1
 
 
 @functools.lru_cache(maxsize=None)

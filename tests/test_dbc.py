@@ -119,13 +119,20 @@ def test_ranges_and_choices_fit_the_bits(db):
             assert sig.start + sig.length <= 8 * msg.length, sig.name
 
 
-def test_not_available_values_lie_outside_the_physical_range(db):
-    """A receiver can never mistake 'not available' for a measurement."""
+def test_not_available_is_the_all_ones_code_inside_the_range(db):
+    """'NotAvailable' is the signal's all-ones raw value, and [min, max] includes it: a
+    consumer that checks ranges (canmatrix, a gateway's plausibility check) must not
+    reject the code (issue 14). It cannot be mistaken for a measurement: the comment
+    gives the measured range, which ends below it, and the firmware caps there."""
+    seen = 0
     for msg in db.messages:
         for sig in msg.signals:
             for raw, name in (sig.choices or {}).items():
                 if str(name) == "NotAvailable":
-                    assert raw > to_raw(sig, sig.maximum), sig.name
+                    seen += 1
+                    assert raw == (1 << sig.length) - 1, sig.name
+                    assert sig.minimum <= sig.scale * raw + sig.offset <= sig.maximum, sig.name
+    assert seen == 11      # GW_TTC, GW_DReq, ACK_Latency, 8 rim pressures
 
 
 def test_physical_ranges(db):

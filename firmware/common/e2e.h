@@ -24,6 +24,9 @@
 #define E2E_P02_COUNTER_MODULO      16u     /* counter wraps 15 -> 0 */
 #define E2E_P02_DATA_ID_COUNT       16u     /* entries of a DataIDList */
 #define E2E_P02_MIN_LENGTH          2u      /* CRC byte + counter byte [bytes] */
+/* AUTOSAR E2E_P02Protect increments its counter (initially 0) before it writes
+ * it: a stream's first frame carries 1.  Senders start their counter here. */
+#define E2E_P02_FIRST_COUNTER       1u
 
 #define E2E_CRC8H2F_POLY            0x2Fu   /* x^8 + x^5 + x^3 + x^2 + x + 1 */
 #define E2E_CRC8H2F_INIT            0xFFu

@@ -9,6 +9,7 @@
 
 #include "can.h"
 #include "can_app.h"
+#include "e2e.h"
 #include "gw_frames.h"
 #include "gw_link.h"
 #include "trigger_link.h"
@@ -66,8 +67,9 @@ void can_app_init(uint32_t now_ms, const struct gw_decision *status, can_app_inp
     decision = status;
     input_cb = on_input;
     can_init(consumed, CONSUMED_COUNT, CAN_APP_MONITOR_ALL_IDS);
-    status_alive_counter = 0;
-    ack_alive_counter = 0;
+    status_alive_counter = E2E_P02_FIRST_COUNTER;
+    ack_alive_counter = E2E_P02_FIRST_COUNTER;
+    selftest_alive_counter = E2E_P02_FIRST_COUNTER;
     next_status_ms = now_ms + TRIGGER_CHAIN_GW_STATUS_CYCLE_TIME_MS;
     next_counters_ms = now_ms + TRIGGER_CHAIN_GW_REJECT_COUNTERS_CYCLE_TIME_MS;
     next_rims_ms = now_ms + TRIGGER_CHAIN_GW_RIM_STATUS_FL_CYCLE_TIME_MS;

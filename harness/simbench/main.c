@@ -41,6 +41,45 @@ static void fatal(const char *fmt, ...)
 	exit(2);
 }
 
+/* The register that holds timer n's clock select bits CSn2:0 (bits 2:0), as a
+ * data-space address (avr-libc's iom128rfa1.h / iocan128.h + 0x20 for I/O):
+ * TCCRnB on the ATmega128RFA1 (each timer chapter's register description);
+ * on the AT90CAN128 TCCR0A and TCCR2A hold the clock (its Timer/Counter0 and
+ * Timer/Counter2 register descriptions), TCCR1B/TCCR3B as usual. 0: none. */
+static unsigned timer_cs_addr(const chip_t *c, char timer)
+{
+	int can = !strcmp(c->mcu, "at90can128");
+	switch (timer) {
+	case '0': return can ? 0x44u : 0x45u;
+	case '1': return 0x81u;
+	case '2': return can ? 0xB0u : 0xB1u;
+	case '3': return 0x91u;
+	case '4': return can ? 0u : 0xA1u;
+	case '5': return can ? 0u : 0x121u;
+	default: return 0u;
+	}
+}
+
+#define TIMER_CS_MASK 0x07u
+
+/* simavr resolves a timer's waveform mode only when its clock starts
+ * (avr_timer.c: a TCCRn write that leaves the clock stopped returns before
+ * the mode is decoded), so writing OCRn while the clock is stopped - the
+ * set-up order of the datasheets and of firmware/common/tick.c: mode, compare
+ * value, clock - is reported as "avr_timer_write_ocr-n mode 0 UNSUPPORTED"
+ * although the mode is set and the compare value is kept. That one warning,
+ * with the clock of that timer really stopped, goes to the log with this
+ * reason; with the clock running (a reserved mode) it stays a warn event. */
+static int simavr_false_timer_warning(avr_t *avr, const chip_t *c, const char *msg)
+{
+	const char *tag = "TIMER: avr_timer_write_ocr-";
+	const char *p = strstr(msg, tag);
+	if (!p || !strstr(msg, " mode 0 UNSUPPORTED"))
+		return 0;
+	unsigned addr = timer_cs_addr(c, p[strlen(tag)]);
+	return addr && addr <= avr->ramend && (avr->data[addr] & TIMER_CS_MASK) == 0;
+}
+
 /* simavr's log: errors stop the chip (an invalid opcode, a write to a bad
  * address), warnings become "warn" events, the rest goes to the log */
 static void bench_logger(avr_t *avr, const int level, const char *format, va_list ap)
@@ -65,6 +104,11 @@ static void bench_logger(avr_t *avr, const int level, const char *format, va_lis
 	chip_t *c = avr ? chip_of(avr) : NULL;
 	if (c && c->bench == &the_bench && level <= LOG_ERROR) {
 		chip_fail(c, CHIP_CRASHED, "%s", clean);
+	} else if (c && c->bench == &the_bench && level == LOG_WARNING
+			&& simavr_false_timer_warning(avr, c, clean)) {
+		if (the_bench.log)
+			fprintf(the_bench.log, "simavr[%d]: %s (%s: the timer's clock is stopped, simavr "
+					"decodes the mode only when it starts; not a fault)\n", level, clean, c->name);
 	} else if (c && c->bench == &the_bench && level == LOG_WARNING) {
 		char esc[2100];
 		json_escape(esc, sizeof esc, clean, o);

@@ -1,13 +1,14 @@
-"""``python -m harness``: the command line, thin over the library.
+"""``python -m harness``: the command line of the trigger-chain harness, thin over the library.
 
     python -m harness sim start|stop|status     the background bench (make flash-sim)
     python -m harness sim start --live [--can-channel vcan0] [--time-scale 0.1]
                                                ... paced to the wall clock, CAN bridged to SocketCAN
     python -m harness live --socket S ...      the live pacer itself (sim start --live runs it)
-    python -m harness trace [--seconds S]      run a fresh bench and print its trace
+    python -m harness trace [--seconds S] [--can-log F] [--pcap F]
+                                               run a fresh bench and print its trace
     python -m harness inspect [LOG] [-i IF -c CH | --context NAME]
                                                DBC-driven view of a bus or a log
-    python -m harness run SCENARIO.toml [--json OUT] [--report DIR]
+    python -m harness run SCENARIO.toml|DIR ... [--json OUT] [--report DIR] [--junit FILE]
     python -m harness benchmark [--json OUT] [--quick]
     python -m harness tester selftest|arm|disarm|reset-counters|set-calibration [--param N]
                              [-i IF -c CH | --context NAME] [--key K] [--fv-file F]
@@ -20,7 +21,41 @@ import contextlib
 import sys
 
 from . import sim
-from .bench import Bench, BenchError, check_kinds
+from .bench import EVENT_KINDS, Bench, BenchError, check_kinds
+from .paths import CHIPS
+
+EPILOGS = {
+    None: "examples:\n  python -m harness sim start\n  python -m harness run plant/scenarios/ccrs_50.toml "
+          "--report out/\n  python -m harness COMMAND -h     (each command's options and an example)",
+    "sim": "examples:\n  python -m harness sim start --image gateway=build/firmware/gateway.elf\n"
+           "  python -m harness sim start --live --time-scale 0.1\n  python -m harness sim status --json",
+    "live": "example:\n  python -m harness live --can-channel vcan0 --seconds 10   (sim start --live runs it)",
+    "trace": "examples:\n  python -m harness trace --seconds 0.05 --kinds uart,pin\n"
+             "  python -m harness trace --seconds 1 --can-log bus.log --pcap air.pcap",
+    "inspect": "examples:\n  python -m harness inspect --seconds 2 --plain\n  python -m harness inspect run.log\n"
+               "  python -m harness inspect -i socketcan -c can0 --seconds 0     (until Ctrl-C)",
+    "run": "examples:\n  python -m harness run plant/scenarios/ccrs_50.toml --json out.json --report out/\n"
+           "  python -m harness run plant/scenarios/ --junit junit.xml     (the library, for CI)",
+    "benchmark": "example:\n  python -m harness benchmark --quick --json bench.json",
+    "tester": "examples:\n  python -m harness tester selftest\n  python -m harness tester arm -i socketcan -c can0\n"
+              "  python -m harness tester set-calibration --param 0x60 --context hil",
+}
+
+
+def version_text() -> str:
+    """'python -m harness 0.1.0, firmware build <id>' (the build id of build/firmware)."""
+    from importlib import metadata
+
+    from . import paths
+    try:
+        version = metadata.version("trigger-chain-harness")
+    except metadata.PackageNotFoundError:
+        version = "unknown (not installed: pip install -e .)"
+    try:
+        build = paths.build_id()
+    except OSError:
+        build = "none (the firmware is not built: make firmware)"
+    return f"python -m harness {version}, firmware build {build}"
 
 
 def _images(pairs: list[str]) -> dict:
@@ -70,65 +105,81 @@ def _live(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m harness", description=__doc__.splitlines()[0])
-    sub = ap.add_subparsers(dest="cmd", required=True)
+    ap = argparse.ArgumentParser(prog="python -m harness", description=__doc__.splitlines()[0],
+                                 epilog=EPILOGS[None], formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--version", action="version", version=version_text(),
+                    help="the package version and the firmware build id, then exit")
+    sub = ap.add_subparsers(dest="cmd", metavar="COMMAND")
 
-    s = sub.add_parser("sim", help="the background bench")
-    s.add_argument("action", choices=["start", "stop", "status"])
-    s.add_argument("--image", action="append", metavar="CHIP=ELF", help="replace a chip's image")
-    s.add_argument("--quantum-cyc", type=int, default=None)
+    def parser(name, **kw):
+        return sub.add_parser(name, epilog=EPILOGS[name], formatter_class=argparse.RawDescriptionHelpFormatter,
+                              **kw)
+
+    s = parser("sim", help="the background bench of make flash-sim: start, stop, status")
+    s.add_argument("action", choices=["start", "stop", "status"], help="start (or replace) the bench, stop "
+                   "it, or show where it is (exit 3 when none runs)")
+    s.add_argument("--image", action="append", metavar="CHIP=ELF",
+                   help="replace a chip's image (repeatable; chips: " + ", ".join(CHIPS) + ")")
+    s.add_argument("--quantum-cyc", type=int, default=None, metavar="N",
+                   help="the lockstep quantum in CPU cycles, 1..1000000 (default 256: 16 us; docs/protocol.md)")
     s.add_argument("--no-pty", action="store_true", help="no pseudo-terminals for the USARTs")
-    s.add_argument("--quiet", action="store_true")
+    s.add_argument("--quiet", action="store_true", help="stop: say nothing (also when no bench runs)")
     s.add_argument("--live", action="store_true",
                    help="pace the bench to the wall clock and bridge its CAN bus (default socketcan vcan0)")
     _live_args(s)
     s.add_argument("--json", action="store_true", help="status: the state as JSON (ptys, live stats)")
 
-    lv = sub.add_parser("live", help="the live pacer: pace a running bench, bridge its CAN bus")
+    lv = parser("live", help="the live pacer: pace a running bench, bridge its CAN bus")
     lv.add_argument("--socket", default=None, help="the bench's socket (default: the one of make flash-sim)")
     lv.add_argument("--stats", default=None, metavar="FILE", help="keep the pacing stats (JSON) here")
     lv.add_argument("--seconds", type=float, default=None, help="wall seconds to run (default: until stopped)")
     _live_args(lv)
 
-    t = sub.add_parser("trace", help="run a fresh bench and print its event trace")
+    t = parser("trace", help="run a fresh bench and print its event trace")
     t.add_argument("--seconds", type=float, default=0.1, help="virtual seconds (default 0.1)")
-    t.add_argument("--image", action="append", metavar="CHIP=ELF")
-    t.add_argument("--kinds", default="all", help="comma-separated event kinds, or all")
+    t.add_argument("--image", action="append", metavar="CHIP=ELF",
+                   help="run this image on a chip instead of the project's (repeatable; e.g. "
+                        "gateway=build/firmware/test/sleep_cli.elf)")
+    t.add_argument("--kinds", default="all", help="comma-separated event kinds, or all (default): "
+                   + ", ".join(EVENT_KINDS))
     t.add_argument("--can-log", metavar="FILE", help="log the CAN bus (format by suffix: .log = candump)")
     t.add_argument("--mirror", metavar="CHANNEL", help="mirror the CAN bus to SocketCAN, e.g. vcan0")
     t.add_argument("--pcap", metavar="FILE", help="the air as pcap for Wireshark (IEEE 802.15.4 TAP), and "
                                                   "beside it FILE's stem + .wireshark/, the key and address "
                                                   "tables that check the MICs (docs/radio_protocol.md)")
 
-    i = sub.add_parser("inspect", help="DBC-driven view of a CAN bus or a log file")
+    i = parser("inspect", help="DBC-driven view of a CAN bus or a log file")
     i.add_argument("log", nargs="?", help="a log file (any python-can format); else a live bus")
     i.add_argument("--dbc", default=None, help="the CAN database (default dbc/trigger_chain.dbc)")
     i.add_argument("-i", "--interface", default=None, help="python-can interface (default simbench)")
     i.add_argument("-c", "--channel", default=None, help="python-can channel, e.g. vcan0")
     i.add_argument("-b", "--bitrate", type=int, default=None, help="bit rate (default 500000)")
     i.add_argument("--context", default=None, help="a python-can config context (~/.canrc)")
-    i.add_argument("--seconds", type=float, default=1.0,
-                   help="how long to watch a live bus (virtual seconds on simbench)")
-    i.add_argument("--live", dest="live", action="store_true", default=None, help="live table")
-    i.add_argument("--plain", dest="live", action="store_false", help="plain text at the end")
+    i.add_argument("--seconds", type=float, default=1.0, metavar="S",
+                   help="how long to watch a live bus, default 1.0: virtual seconds on simbench, wall "
+                        "seconds on a real bus; 0 = until Ctrl-C (the table so far is kept)")
+    i.add_argument("--live", dest="live", action="store_true", default=None,
+                   help="a live table (the default in a terminal)")
+    i.add_argument("--plain", dest="live", action="store_false",
+                   help="plain text at the end (the default when piped)")
 
-    r = sub.add_parser("run", help="run scenarios closed loop, then their baselines; judge each by its [expect]",
+    r = parser("run", help="run scenarios closed loop, then their baselines; judge each by its [expect]",
                        description="Run each scenario closed loop (the plant and the six chips), then its "
                                    "baseline without the system, and judge it by its [expect] section. "
-                                   "Exit 1 when a run contradicts its expectation. "
-                                   "Example: python -m harness run plant/scenarios/ --junit junit.xml")
+                                   "Exit 1 when a run contradicts its expectation.")
     r.add_argument("scenario", nargs="+", help="scenario files (TOML, docs/scenarios.md) or folders of them")
     r.add_argument("--json", metavar="OUT", help="write the summary JSON here (several scenarios: all of them)")
     r.add_argument("--report", metavar="DIR", help="plots, VCD, the CAN log and the air capture into DIR "
                                                    "(several scenarios: DIR/<name>/)")
     r.add_argument("--junit", metavar="FILE", help="JUnit XML, one test case per scenario (for CI)")
 
-    bm = sub.add_parser("benchmark", help="bench speed, the simavr baseline, throughput, latency")
+    bm = parser("benchmark", help="bench speed, the simavr baseline, throughput, latency")
     bm.add_argument("--json", metavar="OUT", help="write the figures here")
     bm.add_argument("--quick", action="store_true", help="a smoke test within about a minute")
 
-    te = sub.add_parser("tester", help="send an authenticated TST_Command and show the gateway's answer")
-    te.add_argument("command", choices=["selftest", "arm", "disarm", "reset-counters", "set-calibration"])
+    te = parser("tester", help="send an authenticated TST_Command and show the gateway's answer")
+    te.add_argument("command", choices=["selftest", "arm", "disarm", "reset-counters", "set-calibration"],
+                    help="the TST_Command code (docs/can_database.md, the authenticated command)")
     te.add_argument("--param", type=lambda x: int(x, 0), default=None,
                     help="CMD_Param (set-calibration: bits 7-6 item, 5-0 value; docs/can_database.md)")
     te.add_argument("-i", "--interface", default=None, help="python-can interface (default simbench)")
@@ -142,6 +193,9 @@ def main(argv: list[str] | None = None) -> int:
     te.add_argument("--json", action="store_true", help="the answer as JSON")
 
     args = ap.parse_args(argv)
+    if args.cmd is None:
+        ap.print_help()
+        return 2
     try:
         if args.cmd == "sim":
             if args.action == "start":

@@ -338,7 +338,7 @@ def _tester(args) -> int:
     if args.json:
         out = {"command": ans.command, "fv": ans.fv, "accepted": ans.accepted, "refusal": ans.refusal,
                "ok": ans.ok, "status": ans.status, "self_test": ans.self_test,
-               "self_test_ms": ans.self_test_ms, "notes": ans.notes}
+               "self_test_ms": ans.self_test_ms, "rim_reasons": ans.rim_reasons, "notes": ans.notes}
         print(json.dumps(out, indent=2, default=str))
     else:
         print("\n".join(ans.lines()))

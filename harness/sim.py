@@ -140,6 +140,7 @@ def start(images: dict | None = None, quantum_cyc: int | None = None, pty: bool 
                 with Bench.attach(sock, keep_events=False) as b:
                     info = dict(b.info)
                     info["chips_detail"] = b.chips()
+                    idle_rims(b)
                 break
             except BenchError:
                 pass
@@ -159,6 +160,18 @@ def start(images: dict | None = None, quantum_cyc: int | None = None, pty: bool 
             raise
     paths.SIM_STATE_FILE.write_text(json.dumps(st, indent=2) + "\n")
     return st
+
+
+def idle_rims(bench: Bench) -> None:
+    """The idle bench's rims read plausible pressures: the scenario defaults, the seed's rim
+    (2.2 bar tyre, 0.6 bar chamber, gauge), so that its self test and GW_RimStatus show a
+    ready vehicle; a client (a scenario run) sets its own from then on."""
+    from .cosim import ADC_CH_CHAMBER, ADC_CH_TYRE, adc_pin_mv
+    from .scenario import SCHEMA
+    rim = SCHEMA["rim"]
+    for chip in paths.RIMS:
+        bench.set_adc(chip, ADC_CH_TYRE, adc_pin_mv(rim["tyre_pressure_bar"].default))
+        bench.set_adc(chip, ADC_CH_CHAMBER, adc_pin_mv(rim["chamber_pressure_bar"].default))
 
 
 def check_images(images: dict, quantum_cyc: int | None) -> None:

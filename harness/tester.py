@@ -34,6 +34,8 @@ STATUS, COUNTERS, SELFTEST = dbc.message("GW_Status"), dbc.message("GW_RejectCou
 COMMANDS = {str(name): code for code, name in CMD.get_signal_by_name("CMD_Code").choices.items()}
 CLI_NAMES = {"arm": "Arm", "disarm": "Disarm", "reset-counters": "ResetCounters", "selftest": "SelfTest",
              "set-calibration": "SetCalibration"}
+WHEELS = ("FL", "FR", "RL", "RR")
+RIM_STATUS = {w: dbc.message(f"GW_RimStatus{w}") for w in WHEELS}
 #: ISO 14229-2: a server answers within P2server_max (50 ms); the counters come every 100 ms
 ANSWER_WAIT_S = 0.25
 HIL_FV_FILE = paths.BUILD / "hil" / "tester_fv.json"
@@ -80,6 +82,7 @@ class Answer:
     self_test_ms: float | None = None   # its time after the command
     notes: list[str] = field(default_factory=list)
     counters_after: dict | None = None  # ResetCounters: the judged counters after it
+    rim_reasons: dict = field(default_factory=dict)   # SelfTest: wheel -> why it is not ready
 
     @property
     def ok(self) -> bool:
@@ -104,7 +107,9 @@ class Answer:
                 out.append(f"  criterion {st['STR_Criterion']}: {st['STR_CriterionStates']} known states, "
                            f"worst error {st['STR_CriterionError']} mm, longest run {st['STR_CriterionTime']} us")
                 out.append(f"  SPI link {st['STR_Link']}, calibration {st['STR_Calibration']}")
-                out.append("  rims " + ", ".join(f"{w} {st[f'STR_RimReady{w}']}" for w in ("FL", "FR", "RL", "RR")))
+                out.append("  rims " + ", ".join(f"{w} {st[f'STR_RimReady{w}']}" for w in WHEELS))
+                for w, why in self.rim_reasons.items():
+                    out.append(f"  rim {w} not ready: {why}")
         if self.status is not None:
             out.append(f"GW_Status: {self.status['GW_State']}, {self.status['GW_Armed']}")
         out.extend(self.notes)
@@ -185,13 +190,23 @@ class Tester:
             if name == "ResetCounters":
                 ans.counters_after = {sig: int(after[sig]) for sig in judged}
 
+    def _latest_rim_status(self, frames: list[can.Message]) -> dict:
+        """wheel -> the latest GW_RimStatus<wheel> signals heard (the gateway relays every 100 ms)."""
+        out = {}
+        for w, msg in RIM_STATUS.items():
+            got = self._decode(msg, frames)
+            if got:
+                out[w] = got[-1][1]
+        return out
+
     def command(self, name: str, param: int = 0) -> Answer:
         if name not in COMMANDS:
             raise BenchError(f"unknown command {name!r}: the DBC has {', '.join(COMMANDS)}")
         if not 0 <= param <= 255:
             raise BenchError(f"the parameter is one byte (0-255), got {param}")
         # the counters before (every 100 ms)
-        c0 = self._decode(COUNTERS, self._listen(COUNTERS.cycle_time / 1000 + 0.02))
+        c0_frames = self._listen(COUNTERS.cycle_time / 1000 + 0.02)
+        c0 = self._decode(COUNTERS, c0_frames)
         fv = next_fv(self.fv_file)
         data = command_frame(fv % E2E_MODULO, COMMANDS[name], param, fv, self.key)
         self.bus.send(can.Message(arbitration_id=CMD.frame_id, data=data, is_extended_id=False))
@@ -212,12 +227,42 @@ class Tester:
             if s:
                 ans.self_test = s[0][1]
                 ans.self_test_ms = (s[0][0] - t_sent) * self.time_scale * 1e3 if echo else float("nan")
+                # the relayed rim status as it stood when the gateway answered
+                before = [m for m in c0_frames + after if m.timestamp <= s[0][0]]
+                ans.rim_reasons = rim_reasons(ans.self_test, self._latest_rim_status(before))
             elif ans.accepted is not False:
                 ans.notes.append(f"no GW_SelfTest within {ANSWER_WAIT_S * 1e3:.0f} ms")
         if not echo:
             ans.notes.append("the interface does not give the tester its own frames back: times are "
                              "from the first frame after the command")
         return ans
+
+
+def rim_reasons(self_test: dict, rim_status: dict) -> dict:
+    """Why each rim the self test found not ready is so, in the gateway's own words
+    (its console's FL=stale|valve|sensor|drop, gw_selftest.c, in that order of checks),
+    read from the GW_RimStatus frame it relays: the console is not on the bus."""
+    out = {}
+    for w in WHEELS:
+        if str(self_test.get(f"STR_RimReady{w}")) in ("1", "Ready"):
+            continue
+        st = rim_status.get(w)
+        if st is None:
+            out[w] = "no GW_RimStatus" + w + " heard to tell why"
+            continue
+        tyre, chamber = st[f"RIM_{w}_TyrePressure"], st[f"RIM_{w}_ChamberPressure"]
+        if str(st[f"RIM_{w}_LinkOk"]) == "Lost":
+            out[w] = "stale: no status from the rim within 1 s (the radio link)"
+        elif str(st[f"RIM_{w}_ValveState"]) != "Closed":
+            out[w] = f"valve: {st[f'RIM_{w}_ValveState']} (or the rim's counter store failed)"
+        elif "NotAvailable" in (str(tyre), str(chamber)):
+            which = [n for n, v in (("tyre", tyre), ("chamber", chamber)) if str(v) == "NotAvailable"]
+            out[w] = (f"sensor: {' and '.join(which)} pressure not measured (NotAvailable; on the bench "
+                      "of make flash-sim, set the rims' ADC inputs, docs/hil.md)")
+        else:
+            out[w] = (f"drop: opening would lower the tyre by less than 0.25 bar (tyre {tyre:.2f} bar, "
+                      f"chamber {chamber:.2f} bar; seed Eq. 4.4)")
+    return out
 
 
 def default_fv_file(interface: str) -> Path:

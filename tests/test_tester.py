@@ -64,6 +64,25 @@ def test_wrong_key_freshness_and_counter_refusals_are_told_apart(bench_bus, tmp_
     assert t.command("Arm").ok
 
 
+def test_a_rim_not_ready_is_told_with_the_gateways_reason(tmp_path):
+    """No pressures set: the gateway's console says FL=sensor ...; the tester tells the
+    same from GW_RimStatus (both pressures NotAvailable), and one rim whose chamber is
+    as full as its tyre as 'drop' (seed Eq. 4.4: nothing to gain)."""
+    with Bench() as b:
+        b.set_adc("rim_rr", 0, 1100)
+        b.set_adc("rim_rr", 1, 1100)                    # tyre = chamber: no drop
+        b.run(RELAYED_S)
+        with can.Bus(interface="simbench", bench=b, receive_own_messages=True, node="tester") as bus:
+            a = tester.Tester(bus, tmp_path / "fv.json").command("SelfTest")
+        console = b.uart_lines("gateway")[-1][1]
+    assert not a.ok and str(a.self_test["STR_Result"]) == "Fail"
+    assert console.endswith("FL=sensor FR=sensor RL=sensor RR=drop"), console
+    assert {w: r.split(":")[0] for w, r in a.rim_reasons.items()} == \
+        {"FL": "sensor", "FR": "sensor", "RL": "sensor", "RR": "drop"}
+    assert "tyre and chamber pressure not measured" in a.rim_reasons["FL"]
+    assert "rim FL not ready: sensor: " in "\n".join(a.lines())
+
+
 def test_fv_file_and_key_errors_are_clear(tmp_path):
     bad = tmp_path / "fv.json"
     bad.write_text("{not json")
@@ -87,11 +106,15 @@ def test_cli_against_the_flash_sim_bench(tmp_path):
     assert r.returncode == 2 and r.stderr.strip() == "error: no bench is running: start one with `make flash-sim`"
     assert cli(env, "sim", "start", "--no-pty").returncode == 0
     try:
+        r = cli(env, "tester", "selftest")             # at once: the rims have not reported yet
+        assert r.returncode == 1 and "rim FL not ready: stale: no status from the rim" in r.stdout
+        subprocess.run([sys.executable, "-c", "from harness.bench import Bench\n"
+                        f"with Bench.attach() as b: b.run({RELAYED_S})"], env=env, cwd=paths.ROOT, check=True)
         r = cli(env, "tester", "selftest", "--json")
-        # nobody set the rims' pressures on this bench: they read as sensor faults
+        # the idle bench's rims read the seed's pressures (harness/sim.py idle_rims): a ready vehicle
         out = json.loads(r.stdout)
-        assert r.returncode == 1 and out["accepted"] is True and out["fv"] == 1
-        assert out["self_test"]["STR_Result"] == "Fail" and out["self_test"]["STR_Criterion"] == "Pass"
+        assert r.returncode == 0 and out["accepted"] is True and out["fv"] == 2, out
+        assert out["self_test"]["STR_Result"] == "Pass" and out["rim_reasons"] == {}
         r = cli(env, "tester", "disarm")
         assert r.returncode == 0 and "GW_Status: " in r.stdout and "Disarmed" in r.stdout
         r = cli(env, "tester", "set-calibration")

@@ -356,10 +356,22 @@ def bus_summary(sim: CoSim) -> dict:
         sig = counters.decode(bytes.fromhex(str(last[-1].fields["data"])))
         rejected = int(sum(int(v) for k, v in sig.items() if k not in ("GWC_Timeout", "GWC_BusOff")))
     air = [e for e in ev if e.chip == "air" and e.kind == "frame"]
-    lost = [e for e in ev if e.chip == "air" and e.kind == "rx" and e.fields.get("ok") == "0"]
+    rx = [e for e in ev if e.chip == "air" and e.kind == "rx"]
+    # each frame is heard (or not) by every other radio: one reception each, by its
+    # outcome (docs/protocol.md, the air's rx reasons; 'state' = that radio was not listening)
+    missed: dict[str, int] = {}
+    for e in rx:
+        if e.fields.get("ok") == "0":
+            reason = RX_REASON_NAMES.get(str(e.fields.get("reason")), str(e.fields.get("reason")))
+            missed[reason] = missed.get(reason, 0) + 1
     return {"can": {"frames": len(frames), "rejected": rejected,
                     "bus_load": round(bits / (sim.sc.duration_s * bitrate), 4)},
-            "radio": {"frames": len(air), "lost": len(lost)}}
+            "radio": {"frames": len(air), "receptions": len(rx),
+                      "received": sum(1 for e in rx if e.fields.get("ok") == "1"), "missed": dict(sorted(missed.items()))}}
+
+
+RX_REASON_NAMES = {"state": "not_listening", "channel": "other_channel", "weak": "too_weak",
+                   "loss": "lost", "crc": "bit_errors", "collision": "collision", "jam": "jammed"}
 
 
 def run(sc: Scenario, *, report_dir: Path | None = None, progress=None, keep: list | None = None) -> dict:

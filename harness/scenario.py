@@ -77,7 +77,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "valve_b": Key(float, 0.4, 0.0, 0.99, doc="ISO 6358 critical pressure ratio"),
         "valve_delay_s": Key(float, 0.01, 0.0, 1.0, doc="valve switching delay"),
         "disc_area_mm2": Key(float, 150.0, 0.1, 2000.0, doc="burst disc effective area"),
-        "disc_delay_s": Key(float, 0.0015, 0.0, 1.0, doc="initiator and rupture delay"),
+        "disc_delay_s": Key(float, 0.002, 0.0, 1.0, doc="initiator and rupture delay (plant.pneumatics' default)"),
     },
     "radio": {
         "frame_loss": Key(float, 0.0, 0.0, 1.0, doc="per-link frame loss probability"),

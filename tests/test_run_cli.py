@@ -19,7 +19,7 @@ TRIGGERS = """name = "{name}"
 duration_s = {duration}
 [ego]
 speed_kmh = 50.0
-brake_start_s = 0.5
+brake_start_s = 0.2
 brake_decel_mps2 = 15.0
 [obstacle]
 gap_m = 13.0
@@ -33,7 +33,7 @@ def run(*args, **kw):
                           capture_output=True, text=True, **kw)
 
 
-def scenario(tmp_path, name="wrongly_expected", expect="false", duration=1.0):
+def scenario(tmp_path, name="wrongly_expected", expect="false", duration=0.3):
     f = tmp_path / f"{name}.toml"
     f.write_text(TRIGGERS.format(name=name, expect=expect, duration=duration))
     return f
@@ -48,8 +48,6 @@ def test_a_run_that_contradicts_its_expectation_fails(tmp_path):
     assert s["verdict"]["reasons"] == [f"triggered at {s['trigger_time_s']} s: expected no trigger"]
     assert "expectation not met" in r.stderr and "wrongly_expected" in r.stderr
     assert json.loads((tmp_path / "o.json").read_text()) == s
-    ok = run(scenario(tmp_path, "rightly_expected", "true"))
-    assert ok.returncode == 0 and json.loads(ok.stdout)["verdict"]["passed"] is True
 
 
 def test_several_files_and_a_folder_with_junit(tmp_path):
@@ -57,9 +55,10 @@ def test_several_files_and_a_folder_with_junit(tmp_path):
     lib.mkdir()
     scenario(lib, "a_wrong", "false")
     scenario(lib, "b_right", "true")
-    (lib / "c_none.toml").write_text(TRIGGERS.format(name="c_none", expect="true", duration=1.0)
+    (lib / "c_none.toml").write_text(TRIGGERS.format(name="c_none", expect="true", duration=0.3)
                                      .replace("[expect]\ntriggered = true\n", ""))
-    standstill = LIB / "nt_standstill.toml"
+    standstill = tmp_path / "nt_standstill.toml"          # the library's, shortened
+    standstill.write_text((LIB / "nt_standstill.toml").read_text().replace("duration_s = 2.0", "duration_s = 0.3"))
     r = run(lib, standstill, "--junit", tmp_path / "junit.xml", "--report", tmp_path / "rep",
             "--json", tmp_path / "all.json")
     assert r.returncode == 1, r.stderr

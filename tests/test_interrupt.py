@@ -34,6 +34,24 @@ def test_an_interrupted_run_marks_its_outputs_partial(tmp_path):
     frames = list(can.LogReader(str(rep / "can.partial.log")))     # closed: every line whole
     assert frames and "can.partial.log" in s["partial_outputs"]
     assert max(m.timestamp for m in frames) - frames[0].timestamp < 1.01
+    assert s["partial_outputs"] == ["can.partial.log", "air.partial.pcap"] and not (rep / "air.pcap").exists()
+    pcap = (rep / "air.partial.pcap").read_bytes()
+    assert pcap[:4] == bytes.fromhex("4d3cb2a1") and len(pcap) > 24       # closed, records whole
+
+
+def test_junit_of_an_interrupted_library_run():
+    """The run in progress and the ones not started are <skipped>, with the reason."""
+    from xml.etree import ElementTree as ET
+    done = {"scenario": "a", "complete": True, "wall_time_s": 1.0, "triggered": False,
+            "verdict": {"expected": {"triggered": False}, "passed": True, "reasons": []}}
+    cut = {"scenario": "b", "complete": False, "virtual_time_s": 0.5, "duration_s": 2.0, "wall_time_s": 0.4,
+           "verdict": {"expected": {}, "passed": None, "reasons": ["interrupted (Ctrl-C)"]}}
+    suite = ET.fromstring(runs.junit_xml([done, cut], ["c"], 1.4))
+    assert (suite.get("tests"), suite.get("failures"), suite.get("skipped")) == ("3", "0", "2")
+    cases = {c.get("name"): c for c in suite.iter("testcase")}
+    assert cases["a"].find("skipped") is None
+    assert cases["b"].find("skipped").get("message") == "interrupted at 0.5 s of virtual time"
+    assert cases["c"].find("skipped").get("message") == "not run (interrupted before)"
 
 
 def _sigint_after(args, t_s):

@@ -188,7 +188,7 @@ class CoSim:
         self._own_bench = bench is None
         self.bench = bench or Bench()
         self.progress = progress
-        self.counter = {"SNS_Object": 0, "ESC_VehicleDynamics": 0}
+        self.counter = {"SNS_Object": dbc.E2E_FIRST_COUNTER, "ESC_VehicleDynamics": dbc.E2E_FIRST_COUNTER}
         self.opened: dict[str, float] = {}
         self.timeline = Timeline()
         self.sensor_samples = []      # (t_s, sample) as sent
@@ -356,10 +356,22 @@ def bus_summary(sim: CoSim) -> dict:
         sig = counters.decode(bytes.fromhex(str(last[-1].fields["data"])))
         rejected = int(sum(int(v) for k, v in sig.items() if k not in ("GWC_Timeout", "GWC_BusOff")))
     air = [e for e in ev if e.chip == "air" and e.kind == "frame"]
-    lost = [e for e in ev if e.chip == "air" and e.kind == "rx" and e.fields.get("ok") == "0"]
+    rx = [e for e in ev if e.chip == "air" and e.kind == "rx"]
+    # each frame is heard (or not) by every other radio: one reception each, by its
+    # outcome (docs/protocol.md, the air's rx reasons; 'state' = that radio was not listening)
+    missed: dict[str, int] = {}
+    for e in rx:
+        if e.fields.get("ok") == "0":
+            reason = RX_REASON_NAMES.get(str(e.fields.get("reason")), str(e.fields.get("reason")))
+            missed[reason] = missed.get(reason, 0) + 1
     return {"can": {"frames": len(frames), "rejected": rejected,
                     "bus_load": round(bits / (sim.sc.duration_s * bitrate), 4)},
-            "radio": {"frames": len(air), "lost": len(lost)}}
+            "radio": {"frames": len(air), "receptions": len(rx),
+                      "received": sum(1 for e in rx if e.fields.get("ok") == "1"), "missed": dict(sorted(missed.items()))}}
+
+
+RX_REASON_NAMES = {"state": "not_listening", "channel": "other_channel", "weak": "too_weak",
+                   "loss": "lost", "crc": "bit_errors", "collision": "collision", "jam": "jammed"}
 
 
 def run(sc: Scenario, *, report_dir: Path | None = None, progress=None, keep: list | None = None) -> dict:
@@ -367,12 +379,15 @@ def run(sc: Scenario, *, report_dir: Path | None = None, progress=None, keep: li
     the finished CoSim (its plant and the bench's events) for further analysis."""
     t_wall = time.perf_counter()
     sim = CoSim(sc, progress=progress)
-    log = None
+    log = air = None
     try:
         if report_dir is not None:
+            from . import pcap
             from .buslog import BusLog
             report_dir.mkdir(parents=True, exist_ok=True)
             log = BusLog(sim.bench, report_dir / "can.log")
+            air = pcap.AirPcap(sim.bench, report_dir / "air.pcap")
+            pcap.write_wireshark_config(report_dir / "wireshark", pcap.vehicle_from_image(sim.bench.images["transmitter"]))
         sim.run()
         summary = {"scenario": sc.name}
         summary.update(analyse(sim))
@@ -385,6 +400,9 @@ def run(sc: Scenario, *, report_dir: Path | None = None, progress=None, keep: li
         summary.update(bus_summary(sim))
         summary["virtual_time_s"] = round(sim.bench.t_s, 6)
         summary["wall_time_s"] = round(time.perf_counter() - t_wall, 3)
+        summary["complete"] = True
+        from .runs import verdict
+        summary["verdict"] = verdict(sc, summary)
         if report_dir is not None:
             from . import report
             report.write(sim, summary, report_dir)
@@ -394,4 +412,6 @@ def run(sc: Scenario, *, report_dir: Path | None = None, progress=None, keep: li
     finally:
         if log is not None:
             log.close()
+        if air is not None:
+            air.close()
         sim.close()

@@ -34,10 +34,13 @@ STATUS, COUNTERS, SELFTEST = dbc.message("GW_Status"), dbc.message("GW_RejectCou
 COMMANDS = {str(name): code for code, name in CMD.get_signal_by_name("CMD_Code").choices.items()}
 CLI_NAMES = {"arm": "Arm", "disarm": "Disarm", "reset-counters": "ResetCounters", "selftest": "SelfTest",
              "set-calibration": "SetCalibration"}
+WHEELS = ("FL", "FR", "RL", "RR")
+RIM_STATUS = {w: dbc.message(f"GW_RimStatus{w}") for w in WHEELS}
 #: ISO 14229-2: a server answers within P2server_max (50 ms); the counters come every 100 ms
 ANSWER_WAIT_S = 0.25
 HIL_FV_FILE = paths.BUILD / "hil" / "tester_fv.json"
 E2E_MODULO = 16
+COUNTER_MAX = 255              # GW_RejectCounters' 8-bit signals saturate here
 
 
 def next_fv(path: Path) -> int:
@@ -78,6 +81,8 @@ class Answer:
     self_test: dict | None = None       # GW_SelfTest, for SelfTest
     self_test_ms: float | None = None   # its time after the command
     notes: list[str] = field(default_factory=list)
+    counters_after: dict | None = None  # ResetCounters: the judged counters after it
+    rim_reasons: dict = field(default_factory=dict)   # SelfTest: wheel -> why it is not ready
 
     @property
     def ok(self) -> bool:
@@ -102,7 +107,9 @@ class Answer:
                 out.append(f"  criterion {st['STR_Criterion']}: {st['STR_CriterionStates']} known states, "
                            f"worst error {st['STR_CriterionError']} mm, longest run {st['STR_CriterionTime']} us")
                 out.append(f"  SPI link {st['STR_Link']}, calibration {st['STR_Calibration']}")
-                out.append("  rims " + ", ".join(f"{w} {st[f'STR_RimReady{w}']}" for w in ("FL", "FR", "RL", "RR")))
+                out.append("  rims " + ", ".join(f"{w} {st[f'STR_RimReady{w}']}" for w in WHEELS))
+                for w, why in self.rim_reasons.items():
+                    out.append(f"  rim {w} not ready: {why}")
         if self.status is not None:
             out.append(f"GW_Status: {self.status['GW_State']}, {self.status['GW_Armed']}")
         out.extend(self.notes)
@@ -149,13 +156,57 @@ class Tester:
                 and (after is None or m.timestamp > after)
                 and (not dbc.data_ids(msg_def) or dbc.e2e_ok(msg_def, bytes(m.data)))]
 
+    def _judge(self, ans: Answer, name: str, before: dict, after: dict) -> None:
+        """Accepted or refused, from GW_RejectCounters before and after the command.
+        The counters saturate at 255 (firmware/gateway/gw_frames.c) and ResetCounters
+        sets them to 0: a difference is signed, never taken modulo 256."""
+        judged = ("GWC_BadCounter", "GWC_BadCrc", "GWC_OutOfRange")
+        d = {sig: int(after[sig]) - int(before[sig]) for sig in judged}
+        went_down = [sig for sig in judged if d[sig] < 0]
+        saturated = [sig for sig in judged if int(before[sig]) >= COUNTER_MAX]
+        fv = ans.fv
+        if d["GWC_BadCounter"] > 0:
+            ans.refusal = (f"E2E alive counter {fv % E2E_MODULO} out of sequence (GWC_BadCounter "
+                           f"+{d['GWC_BadCounter']}): {self.fv_file} was reset or edited, or another tester "
+                           "used the bus; the gateway takes this counter as its new reference, so the next "
+                           "command passes E2E")
+        elif d["GWC_BadCrc"] > 0:
+            ans.refusal = f"wrong MAC: another key, or a frame damaged after its CRC (GWC_BadCrc +{d['GWC_BadCrc']})"
+        elif d["GWC_OutOfRange"] > 0:
+            ans.refusal = (f"freshness value {fv} outside the gateway's window (GWC_OutOfRange "
+                           f"+{d['GWC_OutOfRange']}): not after the last it accepted, or more than 128 ahead "
+                           f"of it; set the FV in {self.fv_file} just past the gateway's (its console "
+                           "prints `auth fv=`)")
+        if ans.refusal:
+            ans.accepted = False
+        elif went_down and name != "ResetCounters":
+            ans.notes.append(f"GW_RejectCounters went down ({', '.join(went_down)}): the gateway reset "
+                             "them or restarted meanwhile; acceptance not known")
+        elif saturated:
+            ans.notes.append(f"{', '.join(saturated)} at {COUNTER_MAX} (saturated): a refusal would not "
+                             "show; acceptance not known (reset-counters first)")
+        else:
+            ans.accepted = True
+            if name == "ResetCounters":
+                ans.counters_after = {sig: int(after[sig]) for sig in judged}
+
+    def _latest_rim_status(self, frames: list[can.Message]) -> dict:
+        """wheel -> the latest GW_RimStatus<wheel> signals heard (the gateway relays every 100 ms)."""
+        out = {}
+        for w, msg in RIM_STATUS.items():
+            got = self._decode(msg, frames)
+            if got:
+                out[w] = got[-1][1]
+        return out
+
     def command(self, name: str, param: int = 0) -> Answer:
         if name not in COMMANDS:
             raise BenchError(f"unknown command {name!r}: the DBC has {', '.join(COMMANDS)}")
         if not 0 <= param <= 255:
             raise BenchError(f"the parameter is one byte (0-255), got {param}")
         # the counters before (every 100 ms)
-        c0 = self._decode(COUNTERS, self._listen(COUNTERS.cycle_time / 1000 + 0.02))
+        c0_frames = self._listen(COUNTERS.cycle_time / 1000 + 0.02)
+        c0 = self._decode(COUNTERS, c0_frames)
         fv = next_fv(self.fv_file)
         data = command_frame(fv % E2E_MODULO, COMMANDS[name], param, fv, self.key)
         self.bus.send(can.Message(arbitration_id=CMD.frame_id, data=data, is_extended_id=False))
@@ -165,20 +216,7 @@ class Tester:
         ans = Answer(name, fv)
         c1 = self._decode(COUNTERS, after, t_sent)
         if c0 and c1:
-            def delta(sig):
-                return (c1[-1][1][sig] - c0[-1][1][sig]) % 256
-            d_mac, d_fv, d_ctr = delta("GWC_BadCrc"), delta("GWC_OutOfRange"), delta("GWC_BadCounter")
-            ans.accepted = not (d_mac or d_fv or d_ctr)
-            if d_ctr:
-                ans.refusal = (f"E2E alive counter {fv % E2E_MODULO} out of sequence (GWC_BadCounter +1): "
-                               f"{self.fv_file} was reset or edited, or another tester used the bus; the "
-                               "gateway takes this counter as its new reference, so the next command passes E2E")
-            elif d_mac:
-                ans.refusal = "wrong MAC: another key, or a frame damaged after its CRC (GWC_BadCrc +1)"
-            elif d_fv:
-                ans.refusal = (f"freshness value {fv} outside the gateway's window (GWC_OutOfRange +1): not "
-                               "after the last it accepted, or more than 128 ahead of it; set the FV in "
-                               f"{self.fv_file} just past the gateway's (its console prints `auth fv=`)")
+            self._judge(ans, name, c0[-1][1], c1[-1][1])
         else:
             ans.notes.append("no GW_RejectCounters on the bus: acceptance not known")
         st = self._decode(STATUS, after, t_sent)
@@ -189,12 +227,42 @@ class Tester:
             if s:
                 ans.self_test = s[0][1]
                 ans.self_test_ms = (s[0][0] - t_sent) * self.time_scale * 1e3 if echo else float("nan")
+                # the relayed rim status as it stood when the gateway answered
+                before = [m for m in c0_frames + after if m.timestamp <= s[0][0]]
+                ans.rim_reasons = rim_reasons(ans.self_test, self._latest_rim_status(before))
             elif ans.accepted is not False:
                 ans.notes.append(f"no GW_SelfTest within {ANSWER_WAIT_S * 1e3:.0f} ms")
         if not echo:
             ans.notes.append("the interface does not give the tester its own frames back: times are "
                              "from the first frame after the command")
         return ans
+
+
+def rim_reasons(self_test: dict, rim_status: dict) -> dict:
+    """Why each rim the self test found not ready is so, in the gateway's own words
+    (its console's FL=stale|valve|sensor|drop, gw_selftest.c, in that order of checks),
+    read from the GW_RimStatus frame it relays: the console is not on the bus."""
+    out = {}
+    for w in WHEELS:
+        if str(self_test.get(f"STR_RimReady{w}")) in ("1", "Ready"):
+            continue
+        st = rim_status.get(w)
+        if st is None:
+            out[w] = "no GW_RimStatus" + w + " heard to tell why"
+            continue
+        tyre, chamber = st[f"RIM_{w}_TyrePressure"], st[f"RIM_{w}_ChamberPressure"]
+        if str(st[f"RIM_{w}_LinkOk"]) == "Lost":
+            out[w] = "stale: no status from the rim within 1 s (the radio link)"
+        elif str(st[f"RIM_{w}_ValveState"]) != "Closed":
+            out[w] = f"valve: {st[f'RIM_{w}_ValveState']} (or the rim's counter store failed)"
+        elif "NotAvailable" in (str(tyre), str(chamber)):
+            which = [n for n, v in (("tyre", tyre), ("chamber", chamber)) if str(v) == "NotAvailable"]
+            out[w] = (f"sensor: {' and '.join(which)} pressure not measured (NotAvailable; on the bench "
+                      "of make flash-sim, set the rims' ADC inputs, docs/hil.md)")
+        else:
+            out[w] = (f"drop: opening would lower the tyre by less than 0.25 bar (tyre {tyre:.2f} bar, "
+                      f"chamber {chamber:.2f} bar; seed Eq. 4.4)")
+    return out
 
 
 def default_fv_file(interface: str) -> Path:

@@ -31,11 +31,14 @@
 #include "gpio.h"
 #include "uart.h"
 #include "spi.h"
+#include "gdb.h"
+#include "watchdog.h"
 
 #define MAX_CLIENTS        16
 #define CMD_MAX            8192
 #define CLIENT_BACKLOG_MAX (256u << 20)
 #define MAX_RUN_CYC        (BENCH_F_CPU_HZ * 3600ull)   /* one virtual hour per command */
+#define GDB_IDLE_POLL_MS   10        /* how soon an idle bench answers avr-gdb */
 
 typedef struct client {
 	int in_fd, out_fd;
@@ -44,6 +47,7 @@ typedef struct client {
 	size_t in_len;
 	char *out;
 	size_t out_len, out_cap;
+	volatile int mid_line;    /* the last byte written did not end a line (watchdog.c) */
 	char sub[128];            /* comma-separated kinds, or "all" / "none" */
 } client_t;
 
@@ -88,6 +92,7 @@ static void out_try_flush(client_t *cl)
 	while (cl->open && cl->out_len) {
 		ssize_t w = write(cl->out_fd, cl->out, cl->out_len);
 		if (w > 0) {
+			cl->mid_line = cl->out[w - 1] != '\n';
 			memmove(cl->out, cl->out + w, cl->out_len - (size_t)w);
 			cl->out_len -= (size_t)w;
 		} else if (w < 0 && (errno == EAGAIN || errno == EWOULDBLOCK)) {
@@ -102,6 +107,7 @@ static void out_try_flush(client_t *cl)
 
 static void out_flush_blocking(client_t *cl)
 {
+	enum bench_activity was = watchdog_activity(ACT_CLIENT_WRITE);
 	while (cl->open && cl->out_len) {
 		out_try_flush(cl);
 		if (cl->open && cl->out_len) {
@@ -110,6 +116,7 @@ static void out_flush_blocking(client_t *cl)
 				drop_client(cl);
 		}
 	}
+	watchdog_activity(was);
 }
 
 static int subscribed(const client_t *cl, const char *kind)
@@ -172,11 +179,18 @@ void protocol_hello(bench_t *b, char *buf, size_t len)
 	for (int i = 0; i < b->nchips && o < len; i++)
 		o += snprintf(buf + o, len - o, "%s%s", i ? "," : "", b->chip[i].name);
 	if (o < len)
-		snprintf(buf + o, len - o,
+		o += snprintf(buf + o, len - o,
 				" f_cpu_hz=%u quantum_cyc=%llu trx_hook=%s t_cyc=%llu pid=%d",
 				BENCH_F_CPU_HZ, (unsigned long long)b->quantum_cyc,
 				b->trx_hook_live ? "live" : "dead", (unsigned long long)b->t_cyc,
 				(int)getpid());
+	/* gdb=rim_fl:1234,gateway:1235: the chips with a gdb server (gdb.c) */
+	for (int i = 0, first = 1; i < b->nchips && o < len; i++)
+		if (gdb_port(&b->chip[i])) {
+			o += snprintf(buf + o, len - o, "%s%s:%d", first ? " gdb=" : ",", b->chip[i].name,
+					gdb_port(&b->chip[i]));
+			first = 0;
+		}
 }
 
 static int parse_u64(const char *s, uint64_t *v)
@@ -687,10 +701,10 @@ static int execute(bench_t *b, client_t *cl, char *line)
 	} else if (!strcmp(cmd, "stats")) {
 		int o = snprintf(buf, sizeof buf,
 				"OK t_cyc=%llu quanta=%llu quantum_cyc=%llu max_skew_cyc=%llu "
-				"wall_run_s=%.6f events=%llu",
+				"wall_run_s=%.6f events=%llu vt_per_wall=%.4g",
 				(unsigned long long)b->t_cyc, (unsigned long long)b->quanta,
 				(unsigned long long)b->quantum_cyc, (unsigned long long)b->max_skew_cyc,
-				b->wall_s_running, (unsigned long long)b->ev_emitted);
+				b->wall_s_running, (unsigned long long)b->ev_emitted, watchdog_rate());
 		for (int i = 0; i < b->nchips; i++)
 			o += snprintf(buf + o, sizeof buf - o, " cyc_%s=%llu", b->chip[i].name,
 					(unsigned long long)b->chip[i].avr->cycle);
@@ -726,13 +740,27 @@ static int execute(bench_t *b, client_t *cl, char *line)
 			reply(cl, "OK owner=none you=%d", me);
 		else
 			reply(cl, "OK owner=%d you=%d", clock_owner, me);
+	} else if (!strcmp(cmd, "gdb")) {
+		chip_t *c;
+		uint64_t port = 0;
+		if (argc < 2 || argc > 3 || (argc == 3 && parse_u64(argv[2], &port))) {
+			reply_err(cl, "usage: gdb <chip> [<tcp port>, 0 or none: any free one]");
+			return 0;
+		}
+		if (!(c = chip_arg(b, cl, argv[1])))
+			return 0;
+		if (gdb_attach(b, c, port > 65535 ? -1 : (int)port, 0, buf, sizeof buf)) {
+			reply_err(cl, buf);
+			return 0;
+		}
+		reply(cl, "OK chip=%s port=%d", c->name, gdb_port(c));
 	} else if (!strcmp(cmd, "quit")) {
 		reply(cl, "OK bye");
 		return 1;
 	} else {
 		snprintf(buf, sizeof buf, "unknown command '%s' (hello, chips, run, run_until, pin, "
 				"adc, uart, sub, stats, clock, can_tx, can_cfg, can_inject, can_status, air_cfg, "
-				"air_link, power_cut, reset, quit)", cmd);
+				"air_link, power_cut, reset, gdb, quit)", cmd);
 		reply_err(cl, buf);
 	}
 	return 0;
@@ -756,8 +784,10 @@ static int handle_input(bench_t *b, client_t *cl)
 		memcpy(line, cl->in, used);
 		memmove(cl->in, cl->in + used, cl->in_len - used);
 		cl->in_len -= used;
+		watchdog_command_begin(line, cl->out_fd, &cl->mid_line);
 		int quit = execute(b, cl, line);
 		out_flush_blocking(cl);
+		watchdog_command_end();
 		if (quit)
 			return 1;
 	}
@@ -797,8 +827,9 @@ int protocol_serve_stdio(bench_t *b, int in_fd, int out_fd)
 	out_flush_blocking(cl);
 	while (cl->open && !stop_requested) {
 		struct pollfd p = { .fd = in_fd, .events = POLLIN };
-		if (poll(&p, 1, 200) < 0 && errno != EINTR)
+		if (poll(&p, 1, gdb_any(b) ? GDB_IDLE_POLL_MS : 200) < 0 && errno != EINTR)
 			break;
+		gdb_poll_idle(b);
 		if (p.revents & (POLLIN | POLLHUP | POLLERR))
 			if (read_client(b, cl))
 				break;
@@ -845,11 +876,12 @@ int protocol_serve_socket(bench_t *b, const char *path)
 					.events = POLLIN | (clients[i].out_len ? POLLOUT : 0) };
 			map[np++] = i;
 		}
-		if (poll(p, (nfds_t)np, 200) < 0) {
+		if (poll(p, (nfds_t)np, gdb_any(b) ? GDB_IDLE_POLL_MS : 200) < 0) {
 			if (errno == EINTR)
 				continue;
 			break;
 		}
+		gdb_poll_idle(b);
 		for (int k = 0; k < np && !quit; k++) {
 			if (!p[k].revents)
 				continue;

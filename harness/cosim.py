@@ -66,11 +66,38 @@ class _Obstacle(Vehicle):
         super().__init__(speed_kmh, params=Vehicle.obstacle(0.0).params, mu=1.2, name="obstacle")
         self._acc_t, self._acc = accel_start_s, accel_mps2
 
+    def breakpoints(self) -> list[float]:
+        return super().breakpoints() + ([self._acc_t] if self._acc_t is not None else [])
+
     def accel_mps2(self, t_s, v_mps):
         a = super().accel_mps2(t_s, v_mps)
         if self._acc_t is not None and t_s >= self._acc_t:
             a += self._acc
         return a
+
+
+class MeanTyrePressure:
+    """The four rims' mean tyre pressure as the ego's friction input, bar gauge.
+
+    A rim that has not been triggered, or has equalised, keeps its pressure: the scene
+    may then integrate ahead (one solver call to the next event). A venting rim is known
+    only up to where it has been integrated (``known_until_s``). ``version`` changes with
+    every trigger, so the scene drops a look-ahead that assumed the old pressures."""
+
+    def __init__(self, wheels: dict):
+        self.wheels = wheels
+
+    def __call__(self, t: float) -> float:
+        return sum(wh.tyre_pressure_bar_gauge(min(t, wh.t_s)) for wh in self.wheels.values()) / len(self.wheels)
+
+    @property
+    def version(self) -> int:
+        return sum(len(wh.actuator.switch_times()) for wh in self.wheels.values())
+
+    def known_until_s(self, t: float) -> float:
+        venting = [wh.t_s for wh in self.wheels.values()
+                   if wh.actuator.switch_times() and wh.t_equalised_s is None]
+        return min(venting, default=math.inf)
 
 
 @dataclass
@@ -102,8 +129,7 @@ def build_plant(sc: Scenario, venting: bool) -> Plant:
     v_ego = 0.0 if reverse else ego_s["speed_kmh"]
     v_obs = obs_s["speed_kmh"] + (ego_s["speed_kmh"] if reverse else 0.0)
 
-    def tyre_pressure(t):
-        return sum(wh.tyre_pressure_bar_gauge(min(t, wh.t_s)) for wh in wheels.values()) / len(wheels)
+    tyre_pressure = MeanTyrePressure(wheels)
 
     ego = Vehicle(v_ego, params=params, mu=road["mu"], pressure_model=fitted_pressure_model(),
                   tyre_pressure_bar_gauge=tyre_pressure if venting else rim["tyre_pressure_bar"], name="ego")

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from plant.pneumatics import (BurstDisc, Valve, Wheel, equalisation_pressure, nozzle_sonic_conductance_m3_per_s_pa,
                               seed_valve_sonic_conductance_m3_per_s_pa, P_ATM_PA, BAR_PA)
-from plant.vehicle import fit_braking_tests
+from plant.vehicle import fit_braking_tests, write_pressure_fit
 
 IMG = Path(__file__).resolve().parents[1] / "docs" / "img"
 
@@ -25,6 +25,7 @@ def braking_table(fit) -> str:
 
 def main() -> None:
     fit = fit_braking_tests()
+    print("stored fit:", write_pressure_fit())
     print(braking_table(fit))
     print(f"k pooled = {fit.k_fixed_per_bar:.4f} ± {fit.k_fixed_se_per_bar:.4f} /bar")
     print(f"k random effect = {fit.k_re_per_bar:.4f} ± {fit.k_re_se_per_bar:.4f} /bar, 95 % CI "

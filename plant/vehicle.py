@@ -35,7 +35,6 @@ from pathlib import Path
 from typing import Callable, Optional, Sequence, Union
 
 import numpy as np
-from scipy import optimize, stats
 from scipy.integrate import solve_ivp
 
 # --------------------------------------------------------------------------- constants
@@ -49,6 +48,9 @@ KMH = 1.0 / 3.6
 #: integration tolerances (relative, absolute in m and m/s)
 _RTOL = 1e-10
 _ATOL = 1e-9
+#: the farthest one solver call looks ahead of the time asked for, s (a standstill,
+#: a contact or a brake-demand kink ends it earlier)
+LOOKAHEAD_S = 30.0
 
 #: the seed's braking tests (copy of ../shared/reference/braking_tests.csv)
 BRAKING_TESTS_CSV = Path(__file__).resolve().parent / "data" / "braking_tests.csv"
@@ -229,6 +231,11 @@ class Vehicle:
         target = 4.0 * a_fric                       # far above the limit: the cap governs
         self.brake_demand.add(BrakeCommand(t_s, target, ramp_s * 4.0, dead_s))
 
+    def breakpoints(self) -> list[float]:
+        """Times where this vehicle's dv/dt has a kink or a jump (the integration is split
+        there): the brake demand's and the end of the propulsion at the first command."""
+        return self.brake_demand.breakpoints() + [self.brake_demand.first_command_s]
+
     # -- physics
     def mu_eff(self, t_s: float) -> float:
         if self.pressure_model is None:
@@ -346,6 +353,8 @@ class Scene:
         self._segments: list[_Segment] = []
         self._starts: list[float] = []
         self.collision: Optional[Collision] = None
+        self._ahead = None            # (segment, inputs version, stopped at its end, terminal events)
+        self.solver_calls = 0
         self.standstill_s: list[Optional[float]] = [t0_s if s else None for s in self._stopped]
 
     @property
@@ -387,37 +396,89 @@ class Scene:
             kinds.append(("collision", None))
         return evs, kinds
 
+    def _inputs_version(self) -> tuple:
+        """What the look-ahead solution was computed for: the brake commands (they only
+        ever get appended) and each pressure source's version (see :meth:`_known_until`)."""
+        return tuple((len(v.brake_demand.commands), getattr(v.tyre_pressure_bar_gauge, "version", 0))
+                     for v in self.vehicles)
+
+    def _known_until(self, t_s: float) -> float:
+        """Until when every input is known from ``t_s`` on. A number or a plain function of
+        time is known for ever; a source with ``known_until_s(t)`` (the co-simulation's
+        rims, whose future depends on the firmware) only as far as it says."""
+        out = math.inf
+        for v in self.vehicles:
+            src = v.tyre_pressure_bar_gauge
+            if v.pressure_model is not None and hasattr(src, "known_until_s"):
+                out = min(out, src.known_until_s(t_s))
+        return out
+
+    def _solve_ahead(self, t_s: float) -> None:
+        """One solver call from now to the next instant the dynamics need: a kink of a
+        brake demand, the end of what the inputs are known for (but at least ``t_s``),
+        or LOOKAHEAD_S; standstill and contact end it earlier (terminal events)."""
+        bps = [b for veh in self.vehicles for b in veh.breakpoints() if b > self._t + 1e-15]
+        t_known = max(t_s, min(self._known_until(self._t), self._t + LOOKAHEAD_S))
+        t_next = min([t_known] + bps)
+        stopped = self._stopped
+        evs, kinds = self._events(stopped)
+        sol = solve_ivp(self._rhs(stopped), (self._t, t_next), self._y, method="DOP853",
+                        rtol=_RTOL, atol=_ATOL, dense_output=True, events=evs)
+        self.solver_calls += 1
+        if sol.status < 0:
+            raise RuntimeError(sol.message)
+        t_end = float(sol.t[-1])
+        y_end = sol.y[:, -1].copy()
+        new_stopped = list(stopped)
+        event = None
+        if sol.status == 1:                              # a terminal event
+            for (kind, i), te in zip(kinds, sol.t_events):
+                if len(te) and abs(te[0] - t_end) <= 1e-12 * max(1.0, abs(t_end)):
+                    if kind == "stop":
+                        new_stopped[i] = True
+                        y_end[2 * i + 1] = 0.0
+                    event = event or []
+                    event.append((kind, i))
+        seg = _Segment(self._t, t_end, sol.sol, stopped, y_end)
+        self._ahead = (seg, self._inputs_version(), tuple(new_stopped), event)
+        self._append(seg)
+
+    def _commit_ahead_end(self) -> Optional[Collision]:
+        seg, _version, new_stopped, event = self._ahead
+        new_collision = None
+        for kind, i in event or ():
+            if kind == "stop":
+                self.standstill_s[i] = seg.t1
+            else:
+                # recorded once; without stop_at_collision the vehicles then
+                # move on freely (overlapping: no impact model)
+                self.collision = new_collision = self._collision_at(seg.t1, seg.y1)
+        self._t, self._y, self._stopped = seg.t1, seg.y1, new_stopped
+        self._ahead = None
+        return new_collision
+
     def advance_to(self, t_s: float) -> Optional[Collision]:
-        """Integrate to ``t_s``; returns the collision if it happened in this call."""
+        """Integrate to ``t_s``; returns the collision if it happened in this call.
+
+        The solution is computed ahead, as far as the inputs are known, and only
+        committed up to ``t_s``: the next call costs no solver call unless a brake
+        command or a pressure source changed in between (then the look-ahead is cut
+        at the present and solved again from there)."""
         if t_s < self._t - 1e-12:
             raise ValueError(f"cannot go back in time ({t_s} < {self._t})")
         new_collision = None
         while self._t < t_s and not self.ended:
-            bps = [b for veh in self.vehicles for b in veh.brake_demand.breakpoints() if b > self._t + 1e-15]
-            bps += [veh.brake_demand.first_command_s for veh in self.vehicles]
-            t_next = min([t_s] + [b for b in bps if b > self._t + 1e-15])
-            stopped = self._stopped
-            evs, kinds = self._events(stopped)
-            sol = solve_ivp(self._rhs(stopped), (self._t, t_next), self._y, method="DOP853",
-                            rtol=_RTOL, atol=_ATOL, dense_output=True, events=evs)
-            if sol.status < 0:
-                raise RuntimeError(sol.message)
-            t_end = float(sol.t[-1])
-            y_end = sol.y[:, -1].copy()
-            new_stopped = list(stopped)
-            if sol.status == 1:                              # a terminal event
-                for (kind, i), te in zip(kinds, sol.t_events):
-                    if len(te) and abs(te[0] - t_end) <= 1e-12 * max(1.0, abs(t_end)):
-                        if kind == "stop":
-                            new_stopped[i] = True
-                            y_end[2 * i + 1] = 0.0
-                            self.standstill_s[i] = t_end
-                        else:
-                            # recorded once; without stop_at_collision the vehicles then
-                            # move on freely (overlapping: no impact model)
-                            self.collision = new_collision = self._collision_at(t_end, y_end)
-            self._append(_Segment(self._t, t_end, sol.sol, stopped, y_end))
-            self._t, self._y, self._stopped = t_end, y_end, tuple(new_stopped)
+            if self._ahead is not None and self._ahead[1] != self._inputs_version():
+                seg = self._ahead[0]            # inputs changed: keep the solution up to now
+                seg.t1, seg.y1 = self._t, self._y
+                self._ahead = None
+            if self._ahead is None:
+                self._solve_ahead(t_s)
+            seg = self._ahead[0]
+            if t_s >= seg.t1:
+                new_collision = self._commit_ahead_end() or new_collision
+            else:
+                self._t, self._y = float(t_s), np.asarray(seg.sol(t_s), dtype=float)
         return new_collision
 
     def step(self, dt_s: float) -> Optional[Collision]:
@@ -585,6 +646,7 @@ def fit_braking_tests(ramp_s: float = ABS_TEST_RAMP_S, params: VehicleParams = C
     recommended k is the mean of the group slopes with the SE from their spread
     (random effect). Table 5.1 (no ABS) gets a linear trend test and a one-way ANOVA.
     """
+    from scipy import optimize, stats        # here: scipy.stats alone costs ~0.5 s to import
     runs = load_braking_tests(path)
     abs_runs = [r for r in runs if r.table in ("5.2", "5.3", "5.4")]
     mu_runs, d_of_mu = _mu_from_distance([r.distance_m for r in abs_runs], ABS_TEST_SPEED_KMH, ramp_s, params)
@@ -661,6 +723,44 @@ def fit_braking_tests(ramp_s: float = ABS_TEST_RAMP_S, params: VehicleParams = C
                           no_abs_anova_p=float(anova.pvalue))
 
 
+#: the fit's result, written by ``python -m plant.report`` (``write_pressure_fit``) so
+#: that a run does not refit (about 1 s); a test checks it against a fresh fit
+PRESSURE_FIT_JSON = Path(__file__).resolve().parent / "data" / "pressure_friction_fit.json"
+
+
+def _fit_inputs_key() -> str:
+    """What the stored fit depends on: the data, the build-up and the car."""
+    import hashlib
+    h = hashlib.sha256(BRAKING_TESTS_CSV.read_bytes())
+    h.update(repr((ABS_TEST_RAMP_S, COMPACT_CAR, _RTOL, _ATOL)).encode())
+    return h.hexdigest()
+
+
+def write_pressure_fit(path: Path = PRESSURE_FIT_JSON) -> dict:
+    import json
+    fit = fit_braking_tests()
+    data = {"inputs_sha256": _fit_inputs_key(), "k_per_bar": fit.k_re_per_bar, "k_se_per_bar": fit.k_re_se_per_bar,
+            "p_ref_bar_gauge": P_REF_BAR_GAUGE,
+            "about": "plant.vehicle.fit_braking_tests(): random-effect k of mu(p) = mu_g exp(-k (p - 2.2)), "
+                     "seed Tables 5.2-5.4; regenerate with python -m plant.report"}
+    path.write_text(json.dumps(data, indent=1) + "\n")
+    return data
+
+
+@functools.lru_cache(maxsize=1)
 def fitted_pressure_model() -> PressureFrictionModel:
-    """The pressure-friction model with k from the braking tests (random-effect estimate)."""
+    """The pressure-friction model with k from the braking tests (random-effect estimate):
+    from PRESSURE_FIT_JSON when it was made from the same inputs, else fitted now (with a
+    warning naming the stale file)."""
+    import json
+    import warnings
+    try:
+        data = json.loads(PRESSURE_FIT_JSON.read_text())
+        if data.get("inputs_sha256") == _fit_inputs_key():
+            return PressureFrictionModel(data["k_per_bar"], data["k_se_per_bar"], data["p_ref_bar_gauge"])
+        reason = "made from other inputs"
+    except (OSError, ValueError, KeyError) as exc:
+        reason = f"unreadable ({exc})"
+    warnings.warn(f"{PRESSURE_FIT_JSON}: {reason}; fitting the braking tests now "
+                  "(python -m plant.report rewrites it)", stacklevel=2)
     return fit_braking_tests().model

@@ -3,6 +3,7 @@ not taken from plant code), seed Eq. 2.1, and the seed's braking tables 5.1-5.4.
 from __future__ import annotations
 
 import csv
+import json
 import math
 from pathlib import Path
 
@@ -322,3 +323,73 @@ def test_full_braking_follows_the_friction_limit():
     sc.run_until_standstill()
     v0 = 100 * KMH
     assert sc.state_at().ego.position_m == pytest.approx(stop_distance(v0, G_MPS2, 0.2, 0.0), rel=1e-8)
+
+
+# --------------------------------------------------------------------------- solver calls
+def test_small_steps_cost_no_extra_solver_calls_and_give_the_same_result():
+    """The scene solves ahead to the next kink or event; 1 ms steps commit that solution
+    (issue 15: one solve_ivp per plant step was most of a run's wall time). Same results
+    as one call to the end, to the tolerance the tests above use (1e-9 relative)."""
+    def scene():
+        ego = Vehicle(80, params=COMPACT_CAR)
+        ego.brake(0.5, 9.0, ramp_s=0.2)
+        return Scene(ego, Vehicle.obstacle(0), gap_m=60.0)
+    one, stepped = scene(), scene()
+    one.advance_to(6.0)
+    for k in range(1, 6001):
+        stepped.advance_to(k * 0.001)
+    # kinks at 0.5 (propulsion off, ramp start) and the end of the ramp, then standstill
+    # (a 80 km/h car stops in 60 m at 9 m/s^2): 3-4 calls, not 6000
+    assert stepped.solver_calls <= 4
+    assert stepped.standstill_s[0] == pytest.approx(one.standstill_s[0], rel=1e-9)
+    for t in (0.3, 0.6, 1.5, 2.9):
+        assert stepped.state_at(t).ego.position_m == pytest.approx(one.state_at(t).ego.position_m, rel=1e-9)
+        assert stepped.state_at(t).ego.speed_mps == pytest.approx(one.state_at(t).ego.speed_mps, rel=1e-9)
+
+
+class _SteppedSource:
+    """A pressure source known only as far as it was told (as the co-simulation's rims)."""
+
+    def __init__(self):
+        self.p, self.t_change, self.version = 2.2, math.inf, 0
+
+    def __call__(self, t):
+        return 2.2 if t < self.t_change else self.p
+
+    def known_until_s(self, t):
+        return math.inf
+
+
+def test_a_changed_pressure_source_cuts_the_look_ahead():
+    """A source whose version changes (a rim triggered) makes the scene drop what it had
+    solved beyond the present and solve again from there (closed form: two constant
+    decelerations)."""
+    model = PressureFrictionModel(k_per_bar=0.04)
+
+    def scene(src):
+        ego = Vehicle(100, params=NO_RES, mu=0.9, pressure_model=model, tyre_pressure_bar_gauge=src)
+        ego.brake(0.0, 30.0)
+        return Scene(ego)
+    late = _SteppedSource()
+    sc = scene(late)
+    sc.advance_to(0.5)                       # solved ahead with 2.2 bar throughout
+    late.p, late.t_change, late.version = 1.5, 0.5, 1
+    sc.advance_to(1.5)
+    a1, a2 = 0.9 * G_MPS2, 0.9 * G_MPS2 * math.exp(0.04 * 0.7)
+    v0 = 100 * KMH
+    assert sc.state_at(1.2).ego.accel_mps2 == pytest.approx(-a2, rel=1e-12)
+    # closed form: a1 for 0.5 s, then a2 for 1 s
+    x = v0 * 1.5 - a1 * 0.5 ** 2 / 2 - a1 * 0.5 * 1.0 - a2 * 1.0 ** 2 / 2
+    assert sc.state_at(1.5).ego.position_m == pytest.approx(x, rel=1e-9)
+
+
+def test_stored_pressure_fit_is_the_fit():
+    """plant/data/pressure_friction_fit.json (read by every run instead of refitting) holds
+    what fit_braking_tests() gives from the same inputs."""
+    from plant.vehicle import PRESSURE_FIT_JSON, _fit_inputs_key, fitted_pressure_model
+    data = json.loads(PRESSURE_FIT_JSON.read_text())
+    assert data["inputs_sha256"] == _fit_inputs_key(), "stale: run python -m plant.report"
+    fit = fit_braking_tests()
+    assert data["k_per_bar"] == pytest.approx(fit.k_re_per_bar, rel=1e-9)
+    assert data["k_se_per_bar"] == pytest.approx(fit.k_re_se_per_bar, rel=1e-9)
+    assert fitted_pressure_model().k_per_bar == data["k_per_bar"]

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from plant import pneumatics
+from plant.chassis import AbsParams, ChassisParams, WheeledScene, WheeledVehicle
 from plant.sensor import ForwardSensor
 from plant.vehicle import COMPACT_CAR, Scene, Vehicle, fitted_pressure_model
 
@@ -100,6 +101,25 @@ class MeanTyrePressure:
         return min(venting, default=math.inf)
 
 
+class RimTyrePressure:
+    """One rim's tyre pressure as its wheel's friction input (the wheel model), bar gauge;
+    ``steady`` while the rim does not vent (its value then changes only with ``version``)."""
+
+    def __init__(self, wheel):
+        self.wheel = wheel
+
+    def __call__(self, t: float) -> float:
+        return self.wheel.tyre_pressure_bar_gauge(min(t, self.wheel.t_s))
+
+    @property
+    def version(self) -> int:
+        return len(self.wheel.actuator.switch_times())
+
+    @property
+    def steady(self) -> bool:
+        return not self.wheel.actuator.switch_times() or self.wheel.t_equalised_s is not None
+
+
 @dataclass
 class Plant:
     scene: Scene
@@ -121,7 +141,8 @@ def build_plant(sc: Scenario, venting: bool) -> Plant:
             act = pneumatics.BurstDisc(area_m2=rim["disc_area_mm2"] * MM2_TO_M2, delay_s=rim["disc_delay_s"])
         wheels[w] = pneumatics.Wheel(act, rim["thermodynamics"], rim["tyre_volume_l"], rim["chamber_volume_l"],
                                      rim["tyre_pressure_bar"], rim["chamber_pressure_bar"])
-    params = dataclasses.replace(COMPACT_CAR, resistances=ego_s["road_resistance"])
+    veh = sc["vehicle"]
+    params = dataclasses.replace(COMPACT_CAR, resistances=ego_s["road_resistance"], mass_kg=veh["mass_kg"])
     reverse = ego_s["reverse"]
     # The plant drives forwards only: an ego reversing away is modelled as the
     # obstacle moving away from a standing ego (same gap); the ESC frame still
@@ -131,8 +152,22 @@ def build_plant(sc: Scenario, venting: bool) -> Plant:
 
     tyre_pressure = MeanTyrePressure(wheels)
 
-    ego = Vehicle(v_ego, params=params, mu=road["mu"], pressure_model=fitted_pressure_model(),
-                  tyre_pressure_bar_gauge=tyre_pressure if venting else rim["tyre_pressure_bar"], name="ego")
+    if veh["model"] == "wheels":
+        chassis = ChassisParams(body=params, wheelbase_m=veh["wheelbase_m"], track_m=veh["track_m"],
+                                front_load_share=veh["front_load_share"], cg_height_m=veh["cg_height_m"],
+                                cornering_front_n_per_rad=veh["cornering_front_n_per_rad"],
+                                cornering_rear_n_per_rad=veh["cornering_rear_n_per_rad"],
+                                brake_balance_front=veh["brake_balance_front"],
+                                wheel_inertia_kgm2=veh["wheel_inertia_kgm2"], wheel_radius_m=veh["wheel_radius_m"])
+        ab = sc["abs"]
+        pressures = {w: RimTyrePressure(wh) if venting else rim["tyre_pressure_bar"] for w, wh in wheels.items()}
+        ego = WheeledVehicle(v_ego, chassis, mu=road["mu"], mu_left=road["mu_left"], mu_right=road["mu_right"],
+                             pressure_model=fitted_pressure_model(), tyre_pressure=pressures,
+                             abs_params=AbsParams(ab["algorithm"], ab["delta_torque_nm"], ab["period_s"],
+                                                  ab["slip_target"]))
+    else:
+        ego = Vehicle(v_ego, params=params, mu=road["mu"], pressure_model=fitted_pressure_model(),
+                      tyre_pressure_bar_gauge=tyre_pressure if venting else rim["tyre_pressure_bar"], name="ego")
     if ego_s["brake_start_s"] is not None:
         ego.brake(ego_s["brake_start_s"], ego_s["brake_decel_mps2"], ego_s["brake_ramp_s"])
     obstacle = _Obstacle(v_obs, obs_s["accel_start_s"], obs_s["accel_mps2"])
@@ -141,7 +176,8 @@ def build_plant(sc: Scenario, venting: bool) -> Plant:
     # A target that leaves the lane is gone from then on: the plant has no lateral
     # motion, so the scene runs through and a contact after that time is no collision.
     leaves = obs_s["leave_lane_s"]
-    scene = Scene(ego, obstacle, max(obs_s["gap_m"], 1e-3), stop_at_collision=leaves is None)
+    scene_cls = WheeledScene if veh["model"] == "wheels" else Scene
+    scene = scene_cls(ego, obstacle, max(obs_s["gap_m"], 1e-3), stop_at_collision=leaves is None)
     noisy = sen["distance_noise_m"] > 0
     sensor = ForwardSensor(scene, period_s=sen["period_s"], latency_s=sen["latency_s"],
                            distance_sd_m=sen["distance_noise_m"],
@@ -176,8 +212,12 @@ def esc_signals(plant: "Plant", t: float) -> dict:
     else:
         v, a, direction = st.ego.speed_mps, st.ego.accel_mps2, 1 if st.ego.speed_mps > 0 else 0
     braking = plant.scene.ego.brake_demand.value(t) > 0
+    if isinstance(plant.scene, WheeledScene):
+        abs_active = plant.scene.abs_active(t)
+    else:
+        abs_active = braking and st.ego.accel_mps2 <= -0.95 * plant.scene.ego.friction_limit_mps2(t, v)
     return dict(ESC_BrakePedal=int(braking),
-                ESC_AbsActive=int(braking and st.ego.accel_mps2 <= -0.95 * plant.scene.ego.friction_limit_mps2(t, v)),
+                ESC_AbsActive=int(abs_active),
                 ESC_DriveDirection=direction, ESC_VehicleSpeed=min(v, 69.45),
                 ESC_LongAccel=max(-20.0, min(20.0, a)))
 
@@ -189,10 +229,35 @@ def collision_summary(scene: Scene, leaves_lane_s: float | None = None) -> dict:
     return {"occurred": True, "time_s": round(c.t_s, 6), "speed_kmh": round(c.closing_speed_kmh, 3)}
 
 
-def run_baseline(sc: Scenario) -> dict:
+def run_baseline(sc: Scenario, keep: list | None = None) -> dict:
     p = build_plant(sc, venting=False)
     p.scene.advance_to(sc.duration_s)
+    if keep is not None:
+        keep.append(p)
     return collision_summary(p.scene, p.leaves_lane_s)
+
+
+#: a wheel counts as braking (for its mean friction) above this speed, m/s
+WHEEL_SUMMARY_SPEED_MIN_MPS = 1.0
+
+
+def wheel_summary(scene: WheeledScene, failed=()) -> dict:
+    """The wheel model's figures: per wheel its ABS cycles, peak slip and mean friction
+    (F_x/N) while braking above WHEEL_SUMMARY_SPEED_MIN_MPS; the peak yaw rate and the
+    lateral offset at the end (standstill, impact or the scenario's end)."""
+    out = scene.summary()
+    t0 = scene.ego.brake_demand.first_command_s
+    idx = [k for k, (t, v) in enumerate(zip(scene.t, scene.v)) if t > t0 and v > WHEEL_SUMMARY_SPEED_MIN_MPS]
+    out["wheels"] = {}
+    for w, tr in scene.wheels.items():
+        mus = [tr.mu[k] for k in idx]
+        out["wheels"][w] = {"abs_cycles": scene.abs[w].cycles,
+                            "peak_slip": round(max((tr.slip[k] for k in idx), default=0.0), 4),
+                            "mean_mu_braking": round(sum(mus) / len(mus), 4) if mus else None}
+    out.pop("abs_cycles")
+    out["failed_rims"] = list(failed)
+    out["end_time_s"] = round(scene.t[-1], 6)
+    return out
 
 
 @dataclass
@@ -216,6 +281,7 @@ class CoSim:
         self.progress = progress
         self.counter = {"SNS_Object": 0, "ESC_VehicleDynamics": 0}
         self.opened: dict[str, float] = {}
+        self.failed_commands: dict[str, float] = {}   # valve edges of rim.failed wheels, not opened
         self.timeline = Timeline()
         self.sensor_samples = []      # (t_s, sample) as sent
         self._adc_mv: dict = {}
@@ -290,10 +356,13 @@ class CoSim:
             self.wall_s["bench"] += w1 - w0
             t_next = bench.t_s
             for t_edge, w in self._valve_edges(events):
+                self.opened[w] = t_edge
+                if w in sc["rim"]["failed"]:
+                    self.failed_commands[w] = t_edge      # the scenario's failed rim: never opens
+                    continue
                 wheel = plant.wheels[w]
                 wheel.advance_to(t_edge)
                 wheel.trigger(t_edge)
-                self.opened[w] = t_edge
                 next_adc = min(next_adc, t_next)
             for wheel in plant.wheels.values():
                 wheel.advance_to(t_next)
@@ -307,7 +376,8 @@ class CoSim:
                 next_esc += ESC_CYCLE_S
             if t_next >= next_adc - 1e-12:
                 self._update_adc(t_next)
-                venting = any(w.t_equalised_s is None for k, w in plant.wheels.items() if k in self.opened)
+                venting = any(w.t_equalised_s is None for k, w in plant.wheels.items()
+                              if k in self.opened and k not in self.failed_commands)
                 next_adc = t_next + ADC_UPDATE_S if venting else math.inf
             if t_next >= next_rec - 1e-12:
                 self._record(t_next)
@@ -407,7 +477,12 @@ def run(sc: Scenario, *, report_dir: Path | None = None, progress=None, keep: li
                 "final": round(wheel.tyre_pressure_bar_gauge(min(wheel.t_s, sim.plant.scene.t_s)), 4)}
             for w, wheel in sim.plant.wheels.items()}
         summary["collision"] = collision_summary(sim.plant.scene, sim.plant.leaves_lane_s)
-        summary["baseline_collision"] = run_baseline(sc)
+        base = []
+        summary["baseline_collision"] = run_baseline(sc, keep=base)
+        if isinstance(sim.plant.scene, WheeledScene):
+            summary["wheel_model"] = wheel_summary(sim.plant.scene, sc["rim"]["failed"])
+            summary["baseline_wheel_model"] = wheel_summary(base[0].scene)
+        sim.baseline = base[0]
         summary.update(bus_summary(sim))
         summary["virtual_time_s"] = round(sim.bench.t_s, 6)
         summary["wall_time_s"] = round(time.perf_counter() - t_wall, 3)

@@ -65,6 +65,29 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "road": {
         "mu": Key(float, 1.0, 0.05, 1.5, doc="peak friction coefficient"),
+        "mu_left": Key(float, OPTIONAL, 0.05, 1.5, doc="split friction: the left wheels' road (wheel model); absent: mu"),
+        "mu_right": Key(float, OPTIONAL, 0.05, 1.5, doc="... the right wheels' road; absent: mu"),
+    },
+    "vehicle": {
+        "model": Key(str, "point_mass", choices=("point_mass", "wheels"),
+                     doc="point_mass: friction-capped braking; wheels: four wheels, mu-slip, ABS, yaw"),
+        "mass_kg": Key(float, 1400.0, 100.0, 5000.0, doc="ego mass (both models)"),
+        "wheelbase_m": Key(float, 2.637, 1.0, 5.0, doc="wheel model: wheelbase"),
+        "track_m": Key(float, 1.535, 0.8, 2.5, doc="wheel model: track width"),
+        "front_load_share": Key(float, 0.61, 0.2, 0.8, doc="wheel model: static front axle load share"),
+        "cg_height_m": Key(float, 0.55, 0.2, 1.5, doc="wheel model: centre of gravity height (load transfer)"),
+        "brake_balance_front": Key(float, 0.7, 0.3, 0.9, doc="wheel model: front share of the brake torque"),
+        "wheel_radius_m": Key(float, 0.30, 0.15, 0.6, doc="wheel model: rolling radius"),
+        "wheel_inertia_kgm2": Key(float, 0.4, 0.05, 5.0, doc="wheel model: wheel inertia (seed Ch. 8: 0.4)"),
+        "cornering_front_n_per_rad": Key(float, 100e3, 1e3, 1e6, doc="wheel model: front axle cornering stiffness"),
+        "cornering_rear_n_per_rad": Key(float, 120e3, 1e3, 1e6, doc="wheel model: rear axle cornering stiffness"),
+    },
+    "abs": {
+        "algorithm": Key(str, "threshold", choices=("threshold", "gradient"),
+                         doc="seed Ch. 8: (a) slip threshold, (b) force/slip gradient (Eq. 8.1/8.2)"),
+        "delta_torque_nm": Key(float, 200.0, 1.0, 2000.0, doc="brake torque step (seed: 200 Nm)"),
+        "period_s": Key(float, 0.03, 0.001, 0.5, doc="control period (seed: 0.03 s)"),
+        "slip_target": Key(float, 0.05, 0.005, 0.5, doc="algorithm (a): slip threshold s* (seed: 0.05)"),
     },
     "rim": {
         "actuator": Key(str, "burst_disc", choices=("burst_disc", "valve"), doc="what opens the link"),
@@ -78,6 +101,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "valve_delay_s": Key(float, 0.01, 0.0, 1.0, doc="valve switching delay"),
         "disc_area_mm2": Key(float, 150.0, 0.1, 2000.0, doc="burst disc effective area"),
         "disc_delay_s": Key(float, 0.0015, 0.0, 1.0, doc="initiator and rupture delay"),
+        "failed": Key(list, [], choices=("FL", "FR", "RL", "RR"),
+                      doc="rims whose link never opens (dead rim, cut radio link, stuck valve)"),
     },
     "radio": {
         "frame_loss": Key(float, 0.0, 0.0, 1.0, doc="per-link frame loss probability"),
@@ -115,6 +140,13 @@ def _check(path: str, section: str, key: str, spec: Key, value: Any) -> Any:
     elif t is str:
         if not isinstance(value, str):
             raise ScenarioError(f"{where}: must be a string, not {type(value).__name__} {value!r}")
+    elif t is list and spec.choices is not None:
+        if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+            raise ScenarioError(f"{where}: must be a list of names ({', '.join(spec.choices)}), not {value!r}")
+        bad = [v for v in value if v not in spec.choices]
+        if bad or len(set(value)) != len(value):
+            raise ScenarioError(f"{where}: {bad or value!r}: each must be one of {', '.join(spec.choices)}, once")
+        return list(value)
     elif t is list:
         if not isinstance(value, list) or not all(
                 isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):

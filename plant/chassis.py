@@ -390,8 +390,9 @@ class WheeledScene:
 
     def state_at(self, t_s: Optional[float] = None) -> SceneState:
         t_s = self._t_req if t_s is None else t_s
-        if t_s > self.t[-1] + 1e-12 or t_s < self.t0_s - 1e-12:
+        if t_s > self.t[-1] + 1e-9 or t_s < self.t0_s - 1e-12:
             raise ValueError(f"t_s = {t_s} outside the simulated interval [{self.t0_s}, {self.t[-1]}]")
+        t_s = min(t_s, self.t[-1])      # the step grid's rounding (sums of dt) may end a hair early
         if len(self.t) == 1:
             k, u = 0, 0.0
             xe, xo = self.x[0], self.xo[0]

@@ -104,5 +104,45 @@ def main() -> None:
     print("figures in", IMG)
 
 
+
+
+def ccr_wheel_table(out=None) -> str:
+    """docs/plant.md's table: the library's CCR cases with the wheel model (closed loop on
+    the bench), with all rims and with the FL rim failed; ``python -m plant.report --library``."""
+    import json
+    import tomllib
+    from harness import cosim, scenario
+
+    rows = ["| scenario | baseline / km/h | with system / km/h | FL failed / km/h | peak yaw rate, FL failed / °/s "
+            "| lateral offset, FL failed / m |", "|---|---|---|---|---|---|"]
+    data = {}
+    for path in scenario.library():
+        if not path.name.startswith("ccr"):
+            continue
+        raw = tomllib.loads(path.read_text())
+        res = {}
+        for label, failed in (("all", []), ("fl_failed", ["FL"])):
+            text = path.read_text() + f'\n[vehicle]\nmodel = "wheels"\n'
+            if failed:
+                text += "" if "[rim]" in text else "\n[rim]\n"
+                text = text.replace("[rim]\n", f"[rim]\nfailed = {json.dumps(failed)}\n", 1)
+            res[label] = cosim.run(scenario.parse(text, str(path)))
+        data[raw["name"]] = res
+
+        def kmh(c):
+            return f"{c['speed_kmh']:.1f}" if c["occurred"] else "none"
+        a, f = res["all"], res["fl_failed"]
+        rows.append(f"| {raw['name']} | {kmh(a['baseline_collision'])} | {kmh(a['collision'])} | {kmh(f['collision'])} "
+                    f"| {f['wheel_model']['peak_yaw_rate_deg_s']:+.2f} | {f['wheel_model']['lateral_offset_m']:+.3f} |")
+        print(rows[-1], flush=True)
+    if out is not None:
+        Path(out).write_text(json.dumps(data, indent=1, default=float) + "\n")
+    return "\n".join(rows)
+
+
 if __name__ == "__main__":
-    main()
+    import sys
+    if "--library" in sys.argv[1:]:
+        print(ccr_wheel_table(IMG.parent / "plant_ccr_wheels.json" if "--json" in sys.argv else None))
+    else:
+        main()

@@ -117,6 +117,26 @@ def throughput(names: list[str]) -> dict:
             "scenarios": len(names)}
 
 
+def wheel_model_cost() -> dict:
+    """The wheel model alone (plant/chassis.py, no bench): a 6 s ccrs-like run (50 km/h,
+    braking from 4 s, stationary target 80 m ahead, 10 ms calls as the co-simulation makes)
+    and the wall time per simulated second of braking (the part that is stepped)."""
+    from plant.chassis import WheeledScene, WheeledVehicle
+    from plant.vehicle import Vehicle, fitted_pressure_model
+
+    ego = WheeledVehicle(50.0, pressure_model=fitted_pressure_model())
+    ego.brake(4.0, 15.0, 0.15)
+    sc = WheeledScene(ego, Vehicle.obstacle(0.0), gap_m=80.0)
+    w = time.perf_counter()
+    for k in range(1, 601):
+        sc.advance_to(k * 0.01)
+    wall = time.perf_counter() - w
+    braking = (sc.standstill_s[0] or sc.t[-1]) - 4.0
+    return {"wheel_model_6s_scenario_wall_s": round(wall, 4),
+            "wheel_model_per_braking_virtual_s_wall_s": round(wall / braking, 4),
+            "wheel_model_steps_count": sc.steps}
+
+
 def machine() -> dict:
     """What the figures were measured on; wall figures mean little without it."""
     cpu = ""
@@ -217,6 +237,8 @@ def run(quick: bool = False, progress=print, preset: dict | None = None) -> dict
     out["throughput_scenarios_count"] = tp["scenarios"]
     for part in ("bench", "plant", "harness"):
         out[f"throughput_{part}_wall_share"] = tp[f"wall_share_{part}"]
+    progress("wheel model")
+    out.update(wheel_model_cost())
     progress("trigger latency")
     out.update(_latency_keys("latency_", latency(p["latency_runs"])))
     if p["latency_loss10"]:

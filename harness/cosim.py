@@ -11,7 +11,10 @@ at every instant where one of them must hear from the other:
   ``ADC_UPDATE_S`` while they change (the rim samples them later than that
   only by its own ADC scan);
 * the tyre pressure scales the ego's friction (plant.vehicle's fitted model)
-  from the moment it falls.
+  from the moment it falls: the point-mass ego's through the four rims' mean,
+  the wheel model's ([vehicle] model = "wheels", plant.chassis) per wheel from
+  its own rim; a rim in ``rim.failed`` never opens its link (the bench's valve
+  edge still happens: the firmware does not know).
 
 Then the same scenario runs without the system (the baseline: the plant alone,
 the tyres never vent), and the two are compared. docs/scenarios.md lists the

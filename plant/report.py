@@ -101,6 +101,7 @@ def main() -> None:
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(IMG / "plant_valve_case_a.png", dpi=120)
+    print("seed Chapter 8:", abs_figures())
     print("figures in", IMG)
 
 
@@ -146,3 +147,50 @@ if __name__ == "__main__":
         print(ccr_wheel_table(IMG.parent / "plant_ccr_wheels.json" if "--json" in sys.argv else None))
     else:
         main()
+
+
+def abs_figures(img: Path = IMG) -> dict:
+    """docs/img/plant_abs_ch8.png: the seed's Fig. 8.2 / 8.3 set-up with both algorithms."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    from plant.wheel import SEED_MU_SLIP, quarter_car
+    from plant.vehicle import G_MPS2
+
+    figures = {}
+    fig, ax = plt.subplots(4, 2, figsize=(11, 10), sharex="row")
+    for col, alg in enumerate(("threshold", "gradient")):
+        r = quarter_car(27.0, 1.0, alg)
+        t10 = r.time_to_speed_s(10.0)
+        t, v = np.array(r.t_s), np.array(r.car_speed_mps)
+        sel = (t > 0.2) & (v > 10)
+        slope = -np.polyfit(t[sel], v[sel], 1)[0] / G_MPS2
+        figures[alg] = {"t_27_to_10_s": round(t10, 3), "mu_eff": round(17 / (G_MPS2 * t10), 3),
+                        "slope_after_0_2_s_g": round(float(slope), 3), "abs_cycles": r.abs_cycles,
+                        "near_locks_per_s": round(r.near_locks / r.t_s[-1], 2)}
+        name = "(a) slip threshold s* = 0.05" if alg == "threshold" else "(b) Eq. 8.1/8.2 gradient"
+        ax[0, col].plot(r.t_s, r.car_speed_mps, label="car v_c")
+        ax[0, col].plot(r.t_s, r.wheel_speed_mps, lw=0.7, label="wheel v_R = R ω")
+        ax[0, col].axhline(10, color="grey", lw=0.6)
+        ax[0, col].axvline(t10, color="grey", lw=0.6)
+        ax[0, col].set_title(f"{name}: 27→10 m/s in {t10:.2f} s (seed ≈ 2 s), μ_eff {17 / (G_MPS2 * t10):.2f} "
+                             f"(seed 0.87)", fontsize=8)
+        ax[0, col].set_ylabel("speed [m/s]")
+        ax[0, col].legend(fontsize=8)
+        ax[1, col].plot(r.t_s, r.slip, lw=0.7)
+        ax[1, col].set_ylabel("slip s")
+        ax[2, col].plot(r.t_s, r.torque_nm)
+        ax[2, col].set_ylabel("brake torque [N m]")
+        ax[2, col].set_xlabel("t [s]")
+        ss = np.linspace(0, 1, 400)
+        ax[3, col].plot(ss, [SEED_MU_SLIP.mu(x) for x in ss], color="tab:green", label="stationary μ(s)")
+        ax[3, col].plot(r.slip, r.mu_eff, color="tab:red", lw=0.4, label="F_x/F_N during braking")
+        ax[3, col].set_xlabel("slip s")
+        ax[3, col].set_ylabel("μ")
+        ax[3, col].legend(fontsize=8)
+    fig.suptitle("Seed Chapter 8 set-up: M = 360 kg, I = 0.4 kg m², R = 0.30 m, ΔM = 200 N m, Δt = 0.03 s")
+    fig.tight_layout(rect=(0, 0, 1, 0.97))
+    fig.savefig(img / "plant_abs_ch8.png", dpi=90)
+    plt.close(fig)
+    return figures

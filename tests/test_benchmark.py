@@ -36,6 +36,7 @@ def test_every_figure_has_its_unit_and_the_machine_is_named():
     assert out["scenarios_per_wall_min"] > 0 and out["throughput_scenarios_count"] == 1
     shares = [out[f"throughput_{p}_wall_share"] for p in ("bench", "plant", "harness")]
     assert abs(sum(shares) - 1) < 0.01
+    assert out["wheel_model_6s_scenario_wall_s"] > 0 and out["wheel_model_steps_count"] > 0
     assert out["latency_runs_count"] == 1
     assert out["latency_can_background_load_share"] == 0.5
 

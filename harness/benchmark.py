@@ -13,7 +13,9 @@ Measures, in one run on this machine (docs/performance.md says how and why):
    wall time spent in the bench, in the plant and in the harness;
 4. the trigger latency distribution (issue 6): CCRs 50 km/h with 50 % CAN load
    and no radio loss over many runs, the sensor's phase varied from run to run;
-   median, 99th percentile and maximum per wheel and of the slowest wheel.
+   median, 99th percentile and maximum per wheel and of the slowest wheel;
+5. the wheel model (plant/chassis.py) alone: the wall time of a 6 s scenario that
+   brakes for its last 2 s, and per simulated second of braking (issue 17).
 
 Wall-clock figures depend on the machine and its load; they are reported, not
 asserted (the test suite checks virtual-time figures only), together with the

@@ -3,7 +3,7 @@
 braking forces. docs/plant.md, section "Wheels, ABS and yaw".
 
 * Normal loads: static axle split from the centre of gravity (l_f, l_r of the wheelbase L)
-  plus the longitudinal load transfer m a_x h / L (seed Eq. 2.9-2.11), half per wheel
+  plus the longitudinal load transfer m a_x h / L (seed 2.2, Eq. 2.8-2.11), half per wheel
   (no roll); a_x is the previous step's deceleration.
 * Each wheel: plant.wheel.wheel_step with its own curve mu_road,side / 1.1 * f(p_i) * mu_seed(s)
   (f the fitted pressure-friction factor, p_i its rim's tyre pressure) and its own ABS.
@@ -35,7 +35,7 @@ from plant.wheel import (AbsController, SEED_ABS_DELTA_NM, SEED_ABS_PERIOD_S, SE
 
 WHEELS = ("FL", "FR", "RL", "RR")
 #: integration step of the wheel model, s (the ABS period 30 ms is 60 steps; halving it
-#: changes the seed's 27 -> 10 m/s time by < 0.1 %, tests/test_plant_wheel.py)
+#: changes the seed's 27 -> 10 m/s time by < 0.5 %, tests/test_plant_wheel.py)
 DT_S = 0.0005
 #: below this speed the single-track model stops (beta and r set to 0), m/s
 LATERAL_SPEED_MIN_MPS = 1.0

@@ -116,7 +116,7 @@ class AbsController:
         self._last_dir = 0
         self.cycles = 0                # releases that follow a build-up: one ABS cycle each
         self.cycle_times_s: list[float] = []
-        self.active = False            # torque held below the driver's request
+        self.active = False            # modulating (ESC_AbsActive): see update()
 
     def update(self, t_s: float, slip: float, fx_n: float, request_nm: float) -> float:
         if self.algorithm == "threshold":
@@ -138,7 +138,8 @@ class AbsController:
             self.cycle_times_s.append(t_s)
         self._last_dir = direction
         self.torque_nm = min(max(0.0, self.torque_nm + direction * self.delta_nm), request_nm)
-        self.active = self.torque_nm < request_nm
+        # modulating: it has released at least once and holds the torque below the request
+        self.active = self.cycles > 0 and self.torque_nm < request_nm
         return self.torque_nm
 
 

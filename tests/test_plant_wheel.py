@@ -202,3 +202,16 @@ def test_cost_per_simulated_second_is_bounded_by_the_step():
     assert sc.standstill_s[0] is not None
     braking_s = sc.standstill_s[0] - 4.0
     assert sc.steps <= braking_s / DT_S + 400 + 10
+
+
+def test_abs_is_active_only_once_it_has_released():
+    """ESC_AbsActive: the build-up of the torque is not ABS control; from the first release
+    on, with the torque held below the driver's request, it is."""
+    c = AbsController("threshold")
+    for k in range(5):
+        c.update(k * 0.03, 0.01, 1000.0, 3000.0)        # below s*: builds up
+        assert not c.active
+    c.update(0.15, 0.2, 1000.0, 3000.0)                # beyond s*: releases
+    assert c.active and c.cycles == 1
+    c.update(0.18, 0.01, 1000.0, c.torque_nm + 100.0)  # request reached again: not modulating
+    assert not c.active

@@ -7,8 +7,8 @@
 # The gateway's CAN code is generated from ../dbc/trigger_chain.dbc into
 # $(BUILD)/gen/ (cantools generate_c_source, fixed point; dbc/gen_e2e.py for
 # the E2E DataIDLists) with the project's venv. `make -C firmware host`
-# builds the gateway's pure logic (CAN acceptance checks, E2E, status
-# frames, the self test and the criterion it runs) as $(BUILD)/host/libgateway_logic.so for the tests.
+# builds the gateway's pure logic (CAN acceptance checks and timing, E2E,
+# status frames, the decision logic, the self test and the criterion it runs) as $(BUILD)/host/libgateway_logic.so for the tests.
 # Common code (common/*.c) is compiled once per MCU into an archive, so an
 # image links only the modules it references (an unused module's ISR never
 # lands in an image that does not call its init, and cannot clash with a
@@ -177,7 +177,8 @@ endef
 HOST_CC     ?= gcc
 HOST_DIR    := $(BUILD)/host
 HOST_LIB    := $(HOST_DIR)/libgateway_logic.so
-HOST_SRCS   := gateway/rx_check.c gateway/gw_frames.c gateway/gw_selftest.c common/e2e.c common/decision.c
+HOST_SRCS   := gateway/rx_check.c gateway/gw_frames.c gateway/gw_selftest.c gateway/can_time.c \
+               gateway/gw_logic.c gateway/gw_cal.c common/crc16.c common/e2e.c common/decision.c
 HOST_CFLAGS := -std=gnu11 -O2 -g -Wall -Wextra -Werror -fPIC -shared \
                -fno-fast-math -ffp-contract=off -Icommon -Igateway -I$(GEN_DIR)
 

@@ -25,7 +25,10 @@ DBC = paths.ROOT / "dbc" / "trigger_chain.dbc"
 # enum rx_channel, rx_class, rx_result (rx_check.h)
 CH_SENSOR, CH_DYNAMICS, CH_COMMAND = range(3)
 CLASSES = ["wrong_dlc", "unknown_id", "bad_crc", "bad_counter", "out_of_range", "timeout",
-           "rx_overrun", "bus_off"]
+           "rx_overrun", "bus_off", "too_early"]
+TICKS_PER_MS = 100          # rx_check counts in CAN timer ticks of 10 us (can.h, rx_check.h)
+EARLY_SHARE = 0.5           # rx_check.h RX_EARLY_SHARE_PCT
+ESC_ACCEL_MAX_MPS2, ESC_SPEED_TOL_MPS = 20, 0.5     # rx_check.h: the ESC speed's history bound
 C = {name: i for i, name in enumerate(CLASSES)}
 ACCEPTED, SYNCED, IGNORED, REJECTED_BASE = 0, 1, 2, 16
 FLAG_EXTENDED, FLAG_REMOTE = 0x01, 0x02
@@ -94,6 +97,10 @@ def lib(gateway_host_lib):
         "rx_check_accepted": ([vp], u16),
         "rx_check_valid": ([vp, u8], ctypes.c_bool),
         "rx_check_latest": ([vp, u8, ctypes.c_char_p, ctypes.c_size_t], ctypes.c_int),
+        "rx_check_timing": ([vp, u8], u8),
+        "rx_check_cycle": ([vp, u8], u16),
+        "rx_check_jitter": ([vp, u8], u16),
+        "rx_check_last_time": ([vp, u8], u32),
         "gw_decision_none": ([vp], None),
         "gw_frames_status": ([ctypes.c_char_p, ctypes.c_size_t, vp, vp, u8], ctypes.c_int),
         "gw_frames_counters": ([ctypes.c_char_p, ctypes.c_size_t, vp], ctypes.c_int),
@@ -105,25 +112,40 @@ def lib(gateway_host_lib):
 
 
 class Rx:
-    """One struct rx_check on the host."""
+    """One struct rx_check on the host. Times are in ms here (the library's
+    are CAN timer ticks); a frame sent without a time comes 10 ms (one DBC
+    cycle) after the last one sent."""
 
     def __init__(self, lib, now: int = 0, gap: int | None = None):
         self.lib = lib
         self.buf = ctypes.create_string_buffer(lib.rx_check_state_size())
-        lib.rx_check_init(self.buf, now)
+        lib.rx_check_init(self.buf, round(now * TICKS_PER_MS))
+        self.t = now
         if gap is not None:
             lib.rx_check_set_tolerated_gap(self.buf, gap)
 
-    def frame(self, fid: int, data: bytes, now: int = 0, dlc: int | None = None, flags: int = 0) -> int:
+    def frame(self, fid: int, data: bytes, now: float | None = None, dlc: int | None = None,
+              flags: int = 0) -> int:
         dlc = len(data) if dlc is None else dlc
         raw = bytes(data[:8]).ljust(8, b"\0")
-        return self.lib.rx_check_frame(self.buf, fid, flags, dlc, raw, now)
+        now = self.t if now is None else now
+        self.t = now + 10
+        return self.lib.rx_check_frame(self.buf, fid, flags, dlc, raw, round(now * TICKS_PER_MS) & 0xFFFFFFFF)
 
-    def send(self, name: str, data: bytes, now: int = 0, **kw) -> int:
+    def send(self, name: str, data: bytes, now: float | None = None, **kw) -> int:
         return self.frame(MSG[name].frame_id, data, now, **kw)
 
-    def poll(self, now: int) -> int:
-        return self.lib.rx_check_poll(self.buf, now)
+    def poll(self, now: float) -> int:
+        return self.lib.rx_check_poll(self.buf, round(now * TICKS_PER_MS) & 0xFFFFFFFF)
+
+    def timing(self, ch: int) -> int:
+        return self.lib.rx_check_timing(self.buf, ch)
+
+    def cycle_ms(self, ch: int) -> float:
+        return self.lib.rx_check_cycle(self.buf, ch) / TICKS_PER_MS
+
+    def jitter_ms(self, ch: int) -> float:
+        return self.lib.rx_check_jitter(self.buf, ch) / TICKS_PER_MS
 
     def counters(self) -> dict[str, int]:
         return {n: self.lib.rx_check_counter(self.buf, i) for n, i in C.items()}
@@ -396,7 +418,7 @@ class Model:
         self.counters = dict.fromkeys(CLASSES, 0)
         self.accepted = 0
         self.ch = {n: dict(synced=False, last=0, primed=False, valid=False, ok_ms=now, timed_out=False,
-                           latest=None) for n in CHANNEL_OF}
+                           timed=False, latest=None, speed=None) for n in CHANNEL_OF}
 
     def _rej(self, cls, c=None):
         self.counters[cls] += 1
@@ -416,6 +438,14 @@ class Model:
         counter = data[1] & 0x0F
         if not check_profile2_crc(data[:dlc], data_ids(name)[counter]):
             return self._rej("bad_crc", c)
+        dt = None               # ms since the last accepted frame, while inside the timeout
+        if name in CYCLIC and c["timed"]:
+            dt = now - c["ok_ms"]
+            if dt < EARLY_SHARE * msg.cycle_time:
+                self.counters["too_early"] += 1         # dropped; nothing else changes
+                return rejected("too_early")
+            if dt > timeout_ms(name):
+                dt = None
         initial = not c["synced"]
         if not initial:
             delta = (counter - c["last"]) % 16
@@ -434,7 +464,13 @@ class Model:
             hi = round((s.maximum - s.offset) / s.scale)
             if not lo <= raw[s.name] <= hi:
                 return self._rej("out_of_range", c)
+        if name == "ESC_VehicleDynamics":
+            v = raw["ESC_VehicleSpeed"] / 100
+            if dt is not None and abs(v - c["speed"]) > ESC_ACCEL_MAX_MPS2 * dt / 1000 + ESC_SPEED_TOL_MPS + 1e-9:
+                return self._rej("out_of_range", c)
+            c["speed"] = v
         c["ok_ms"] = now
+        c["timed"] = name in CYCLIC
         if c["primed"] or name not in CYCLIC:
             c["valid"] = True
         c["primed"], c["timed_out"] = True, False
@@ -447,7 +483,7 @@ class Model:
         for name in CYCLIC:
             c = self.ch[name]
             if not c["timed_out"] and now - c["ok_ms"] > timeout_ms(name):
-                c.update(timed_out=True, synced=False, valid=False, primed=False)
+                c.update(timed_out=True, synced=False, valid=False, primed=False, timed=False)
                 self.counters["timeout"] += 1
                 n += 1
         return n
@@ -537,14 +573,16 @@ def test_status_reports_the_inputs(lib):
     assert sig["GW_RxAccepted"] == (2 + 300) % 256
 
 
-def test_counters_frame_has_every_class_saturated_to_8_bits(lib):
+def test_counters_frame_has_every_class_saturated_to_its_signal(lib):
     rx = Rx(lib)
     for i, cls in enumerate(CLASSES):
         for _ in range(i * 40):
             lib.rx_check_count(rx.buf, C[cls])
     out = ctypes.create_string_buffer(8)
     assert lib.gw_frames_counters(out, 8, rx.buf) == 8
-    sig = MSG["GW_RejectCounters"].decode(out.raw)
+    msg = MSG["GW_RejectCounters"]
+    sig = msg.decode(out.raw)
     names = ["GWC_WrongDlc", "GWC_UnknownId", "GWC_BadCrc", "GWC_BadCounter", "GWC_OutOfRange",
-             "GWC_Timeout", "GWC_RxOverrun", "GWC_BusOff"]
-    assert [sig[n] for n in names] == [min(i * 40, SIGNAL_COUNTER_MAX) for i in range(len(CLASSES))]
+             "GWC_Timeout", "GWC_RxOverrun", "GWC_BusOff", "GWC_TooEarly"]
+    assert [sig[n] for n in names] == [min(i * 40, 2 ** msg.get_signal_by_name(n).length - 1)
+                                       for i, n in enumerate(names)]

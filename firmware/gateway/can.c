@@ -24,6 +24,7 @@
 #include <util/atomic.h>
 
 #include "can.h"
+#include "can_time.h"
 #include "events.h"
 
 /* ---- bit timing ------------------------------------------------------------ */
@@ -113,6 +114,56 @@ static bool cfg_monitor_all;
 static bool bus_off;
 static uint32_t bus_off_since_ms;
 
+/* CAN timer extension: OVRTIM overflows since the controller's last reset
+ * (the OVRIT ISR counts them), and the extended time at that reset, so that
+ * the time base never runs backwards when can_hw_init() restarts CANTIM. */
+static volatile uint16_t tim_wraps;
+static uint32_t tim_base;
+
+_Static_assert(CAN_TCON_VALUE == 19u || CAN_TIMER_TICK_US != 10u, "can: 16 MHz / 8 / 20 = 10 us");
+_Static_assert((F_CPU / 1000000UL * CAN_TIMER_TICK_US) % CAN_TIMER_PRESCALE == 0,
+               "can: the CAN timer tick is not a whole prescaler count");
+
+/* CANTIM: no 16-bit latch is documented for it (19.11.16), so high, low,
+ * high again, until the high byte held. Interrupts off. */
+static uint16_t cantim_read(void)
+{
+    uint8_t hi, lo;
+    do {
+        hi = CANTIMH;
+        lo = CANTIML;
+    } while (hi != CANTIMH);
+    return (uint16_t)((uint16_t)hi << 8 | lo);
+}
+
+/* Interrupts off: the timer now in raw extended counts (since the reset). */
+static uint32_t tim_raw_now(void)
+{
+    uint16_t lo = cantim_read();
+    return can_time_compose(tim_wraps, lo, (CANGIT & _BV(OVRTIM)) != 0u);
+}
+
+/* Interrupts off: a 16-bit stamp taken at most one wrap ago, extended. */
+static uint32_t tim_extend(uint16_t stamp)
+{
+    return tim_base + can_time_extend(tim_raw_now(), stamp);
+}
+
+uint32_t can_time_now(void)
+{
+    uint32_t t;
+
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
+        t = tim_base + tim_raw_now();
+    }
+    return t;
+}
+
+ISR(OVRIT_vect)
+{
+    tim_wraps++;                        /* entering the vector clears OVRTIM (19.11.4) */
+}
+
 static inline void mob_select(uint8_t mob)
 {
     CANPAGE = (uint8_t)(mob << CANPAGE_MOB_SHIFT);
@@ -165,6 +216,8 @@ static void mob_setup_rx(uint8_t mob, uint16_t id, uint16_t mask, uint8_t dlc, b
 
 static void can_hw_init(void)
 {
+    tim_base = can_time_now();          /* SWRES restarts CANTIM from 0 */
+    tim_wraps = 0;
     CANGCON = _BV(SWRES);               /* reset; the controller is disabled until ENASTB */
     CANGIE = 0;
     CANIE2 = 0;
@@ -181,6 +234,7 @@ static void can_hw_init(void)
     CANBT1 = CAN_CANBT1_VALUE;
     CANBT2 = CAN_CANBT2_VALUE;
     CANBT3 = CAN_CANBT3_VALUE;
+    CANTCON = CAN_TCON_VALUE;
 
     for (uint8_t i = 0; i < cfg_filter_count; i++) {
         mob_setup_rx(i, cfg_filters[i].id, cfg_filters[i].mask, cfg_filters[i].dlc, false);
@@ -195,12 +249,14 @@ static void can_hw_init(void)
     CANIE2 = rx_mob_armed_lo;
     CANIE1 = rx_mob_armed_hi;
     CANGIT = (uint8_t)~_BV(CANIT);      /* drop stale general flags (write 1 clears) */
-    CANGIE = _BV(ENIT) | _BV(ENBOFF) | _BV(ENRX);
+    CANGIE = _BV(ENIT) | _BV(ENBOFF) | _BV(ENRX) | _BV(ENOVRT);
     CANGCON = _BV(ENASTB);              /* enable; joins the bus after 11 recessive bits */
 }
 
 void can_init(const struct can_filter *filters, uint8_t count, bool monitor_all)
 {
+    tim_base = 0;
+    tim_wraps = 0;
     cfg_monitor_all = monitor_all;
     if (count > CAN_RX_FILTER_MAX) {
         count = CAN_RX_FILTER_MAX;
@@ -242,11 +298,12 @@ static void mob_copy_to_ring(void)
     for (uint8_t i = 0; i < CAN_MAX_DLC; i++) {
         f->data[i] = CANMSG;            /* INDX auto-increments */
     }
+    f->t_rx = tim_extend((uint16_t)((uint16_t)CANSTMH << 8 | CANSTML));
     __asm__ __volatile__("" ::: "memory");     /* the frame before the index */
     rx_head = (uint8_t)(head + 1u);
 }
 
-/* Kept short: per received frame about 150 cycles (< 10 us). */
+/* Kept short: per received frame about 200 cycles (< 13 us). */
 ISR(CANIT_vect)
 {
     uint8_t page = CANPAGE;             /* the main loop may be in the middle of a MOb */

@@ -43,8 +43,19 @@ _Static_assert((EVENT_CAN & (EVENT_TICK | EVENT_SPI_FRAME)) == 0, "EVENT_CAN col
  * decision (gw_logic.c: decision_min_gap plus the checks, up to ~1.7 ms) is
  * not interrupted by draining: at 500 kbit/s the shortest frames (DLC 0,
  * 47 bits with intermission = 94 us) can bring 18 frames meanwhile, 8-byte
- * frames at 90 % load about 6. 32 slots x 13 bytes = 416 bytes of RAM. */
+ * frames at 90 % load about 6. 32 slots x 17 bytes = 544 bytes of RAM. */
 #define CAN_RX_RING_SLOTS           32u
+
+/* CAN timer (datasheet 19.6): T_clkCANTIM = T_clkIO x 8 x (CANTCON + 1);
+ * 16 MHz / 8 / (19 + 1) -> one count every 10 us, a 16-bit wrap every
+ * 655.36 ms. Every received frame is stamped with CANSTM (the timer captured
+ * at RXOK, 19.6.4); the driver extends the 16-bit stamps past the wrap with
+ * the OVRTIM overflows it counts, to 32 bits (11.9 h, wrap-safe with signed
+ * differences for intervals below 5.9 h). */
+#define CAN_TIMER_TICK_US           10u
+#define CAN_TIMER_PRESCALE          8u          /* clk_IO / 8 into CANTCON */
+#define CAN_TCON_VALUE              ((uint8_t)(F_CPU / 1000000UL * CAN_TIMER_TICK_US / CAN_TIMER_PRESCALE - 1u))
+#define CAN_TIMER_TICKS_PER_MS      (1000u / CAN_TIMER_TICK_US)
 
 /* Frame flags (same values as rx_check.h's RX_FRAME_*). */
 #define CAN_FRAME_EXTENDED          0x01u
@@ -55,6 +66,7 @@ struct can_frame {
     uint8_t flags;                  /* CAN_FRAME_* */
     uint8_t dlc;                    /* DLC field as received, 0..15 */
     uint8_t data[CAN_MAX_DLC];      /* bytes beyond min(dlc, 8) are undefined */
+    uint32_t t_rx;                  /* CANSTM at RXOK, extended: CAN timer ticks (10 us) */
 };
 
 /* One receive filter: a standard data frame whose id matches id under mask
@@ -77,6 +89,11 @@ enum can_tx_result {
  * it. Does not wait for the bus: the controller joins after 11 recessive
  * bits. Enable interrupts afterwards. */
 void can_init(const struct can_filter *filters, uint8_t count, bool monitor_all);
+
+/* The CAN timer now, extended like the frames' t_rx (CAN timer ticks, 10
+ * us). Monotonic across a re-initialisation of the controller (which
+ * restarts CANTIM at 0): the time it was stopped is lost, no more. */
+uint32_t can_time_now(void);
 
 /* Take the oldest received frame; false when the ring is empty. */
 bool can_receive(struct can_frame *f);

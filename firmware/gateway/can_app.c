@@ -38,6 +38,7 @@ enum {
 
 _Static_assert(CAN_FRAME_EXTENDED == RX_FRAME_EXTENDED && CAN_FRAME_REMOTE == RX_FRAME_REMOTE,
                "can_app: frame flags of the driver and the checks differ");
+_Static_assert(CAN_TIMER_TICK_US == RX_TICK_US, "can_app: the checks count in CAN timer ticks");
 
 /* Exactly the consumed frames, in priority order (MOb 0 first). */
 static const struct can_filter consumed[] = {
@@ -62,10 +63,10 @@ static uint32_t tx_busy_skips;      /* cycles whose frame could not be queued */
 
 void can_app_init(uint32_t now_ms, const struct gw_decision *status, can_app_input_fn on_input)
 {
-    rx_check_init(&rx, now_ms);
     decision = status;
     input_cb = on_input;
     can_init(consumed, CONSUMED_COUNT, CAN_APP_MONITOR_ALL_IDS);
+    rx_check_init(&rx, can_time_now());
     status_alive_counter = 0;
     ack_alive_counter = 0;
     next_status_ms = now_ms + TRIGGER_CHAIN_GW_STATUS_CYCLE_TIME_MS;
@@ -80,7 +81,7 @@ void can_app_poll(uint32_t now_ms)
     struct can_frame f;
 
     for (uint8_t n = 0; n < CAN_APP_FRAMES_PER_POLL && can_receive(&f); n++) {
-        uint8_t res = rx_check_frame(&rx, f.id, f.flags, f.dlc, f.data, now_ms);
+        uint8_t res = rx_check_frame(&rx, f.id, f.flags, f.dlc, f.data, f.t_rx);
         if ((res == RX_ACCEPTED || res == RX_SYNCED) && input_cb != 0) {
             if (f.id == TRIGGER_CHAIN_SNS_OBJECT_FRAME_ID) {
                 input_cb(RX_CH_SENSOR, now_ms);
@@ -178,7 +179,7 @@ static void send_rims(void)
 static void report(void)
 {
     static const char *const names[RX_CLASS_COUNT] = {
-        " dlc=", " id=", " crc=", " cnt=", " rng=", " tmo=", " ovr=", " boff="
+        " dlc=", " id=", " crc=", " cnt=", " rng=", " tmo=", " ovr=", " boff=", " early="
     };
 
     uart_puts("can acc=");
@@ -189,6 +190,12 @@ static void report(void)
     }
     uart_puts(" skip=");
     uart_put_u32(tx_busy_skips);
+    uart_puts(" sns_cycle_us=");
+    uart_put_u32((uint32_t)rx_check_cycle(&rx, RX_CH_SENSOR) * CAN_TIMER_TICK_US);
+    uart_puts(" sns_jitter_us=");
+    uart_put_u32((uint32_t)rx_check_jitter(&rx, RX_CH_SENSOR) * CAN_TIMER_TICK_US);
+    uart_puts(" sns_timing=");
+    uart_put_u32(rx_check_timing(&rx, RX_CH_SENSOR));
     uart_puts(" tec=");
     uart_put_u32(can_tx_error_count());
     uart_putc('\n');
@@ -205,7 +212,7 @@ void can_app_tick(uint32_t now_ms)
             rx_check_count(&rx, RX_CLASS_BUS_OFF);
         }
     }
-    (void)rx_check_poll(&rx, now_ms);
+    (void)rx_check_poll(&rx, can_time_now());
 
     if (tick_reached(now_ms, next_status_ms)) {
         next_status_ms += TRIGGER_CHAIN_GW_STATUS_CYCLE_TIME_MS;

@@ -11,6 +11,7 @@
 #include "trigger_chain_e2e.h"
 
 #define GW_COUNTER_SIGNAL_MAX   UINT8_MAX   /* the counters' 8-bit signals saturate here */
+#define GW_COUNTER4_SIGNAL_MAX  15u         /* ... and the 4-bit ones here */
 #define GW_ACCEPTED_SIGNAL_MASK 0xFFu       /* GW_RxAccepted: modulo 256 */
 
 #define GW_ACK_RETRIES_MAX      15u         /* ACK_RadioRetries: 4 bits */
@@ -27,6 +28,7 @@ void gw_decision_none(struct gw_decision *d)
     d->ttc_raw = TRIGGER_CHAIN_GW_STATUS_GW_TTC_NOT_AVAILABLE_CHOICE;
     d->d_req_raw = TRIGGER_CHAIN_GW_STATUS_GW_D_REQ_NOT_AVAILABLE_CHOICE;
     d->armed = false;
+    d->inconsistent = false;
 }
 
 int gw_frames_status(uint8_t *out, size_t size, const struct gw_decision *d,
@@ -44,6 +46,8 @@ int gw_frames_status(uint8_t *out, size_t size, const struct gw_decision *d,
     m.gw_sensor_valid = rx_check_valid(rx, RX_CH_SENSOR) ? 1u : 0u;
     m.gw_dynamics_valid = rx_check_valid(rx, RX_CH_DYNAMICS) ? 1u : 0u;
     m.gw_armed = d->armed ? 1u : 0u;
+    m.gw_sensor_timing = rx_check_timing(rx, RX_CH_SENSOR);
+    m.gw_sensor_inconsistent = d->inconsistent ? 1u : 0u;
     m.gw_rx_accepted = (uint8_t)(rx_check_accepted(rx) & GW_ACCEPTED_SIGNAL_MASK);
 
     int len = trigger_chain_gw_status_pack(out, &m, size);
@@ -82,6 +86,11 @@ static uint8_t sat8(uint16_t v)
     return (v > GW_COUNTER_SIGNAL_MAX) ? (uint8_t)GW_COUNTER_SIGNAL_MAX : (uint8_t)v;
 }
 
+static uint8_t sat4(uint16_t v)
+{
+    return (v > GW_COUNTER4_SIGNAL_MAX) ? (uint8_t)GW_COUNTER4_SIGNAL_MAX : (uint8_t)v;
+}
+
 int gw_frames_counters(uint8_t *out, size_t size, const struct rx_check *rx)
 {
     struct trigger_chain_gw_reject_counters_t m;
@@ -93,8 +102,9 @@ int gw_frames_counters(uint8_t *out, size_t size, const struct rx_check *rx)
     m.gwc_bad_counter = sat8(rx_check_counter(rx, RX_CLASS_BAD_COUNTER));
     m.gwc_out_of_range = sat8(rx_check_counter(rx, RX_CLASS_OUT_OF_RANGE));
     m.gwc_timeout = sat8(rx_check_counter(rx, RX_CLASS_TIMEOUT));
-    m.gwc_rx_overrun = sat8(rx_check_counter(rx, RX_CLASS_RX_OVERRUN));
-    m.gwc_bus_off = sat8(rx_check_counter(rx, RX_CLASS_BUS_OFF));
+    m.gwc_rx_overrun = sat4(rx_check_counter(rx, RX_CLASS_RX_OVERRUN));
+    m.gwc_bus_off = sat4(rx_check_counter(rx, RX_CLASS_BUS_OFF));
+    m.gwc_too_early = sat8(rx_check_counter(rx, RX_CLASS_TOO_EARLY));
     return trigger_chain_gw_reject_counters_pack(out, &m, size);
 }
 

@@ -24,6 +24,7 @@ struct gw_decision {
     uint16_t ttc_raw;       /* GW_TTC [1 ms], or its NotAvailable value */
     uint16_t d_req_raw;     /* GW_DReq [0.01 m/s^2], or its NotAvailable value */
     bool armed;             /* GW_Armed */
+    bool inconsistent;      /* GW_SensorInconsistent (GW_SensorTiming comes from rx_check) */
 };
 
 /* State Monitoring, decision None, reason None, TTC and d_req NotAvailable,
@@ -41,7 +42,7 @@ int gw_frames_status(uint8_t *out, size_t size, const struct gw_decision *d,
 int gw_frames_trigger_ack(uint8_t *out, size_t size, uint8_t wheels, uint8_t seq,
                           uint16_t latency_raw, uint8_t retries, uint8_t alive_counter);
 
-/* GW_RejectCounters: every rx_check counter, saturated to its 8 bits. */
+/* GW_RejectCounters: every rx_check counter, saturated to its signal's width. */
 int gw_frames_counters(uint8_t *out, size_t size, const struct rx_check *rx);
 
 /* GW_RimStatusFL..RR (wheel 0..3) from the relayed rim status; r == NULL:

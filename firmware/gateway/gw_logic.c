@@ -8,10 +8,12 @@
 #include "trigger_chain.h"
 #include "trigger_chain_e2e.h"
 
-#define COUNTER_MASK            0x0Fu   /* E2E profile 2 alive counter */
 #define CYCLE_MS                TRIGGER_CHAIN_SNS_OBJECT_CYCLE_TIME_MS
 #define SENSOR_TIMEOUT_MS       (TRIGGER_CHAIN_SNS_OBJECT_TIMEOUT_CYCLES * CYCLE_MS)
-#define MS_PER_S                1000L
+#define SENSOR_TIMEOUT_T        ((int32_t)SENSOR_TIMEOUT_MS * RX_TICKS_PER_MS)
+#define ESC_TIMEOUT_T           ((int32_t)TRIGGER_CHAIN_ESC_VEHICLE_DYNAMICS_TIMEOUT_CYCLES \
+                                 * TRIGGER_CHAIN_ESC_VEHICLE_DYNAMICS_CYCLE_TIME_MS * RX_TICKS_PER_MS)
+#define S_PER_TICK              (1.0f / (float)RX_TICKS_PER_S)
 
 /* Raw units of the DBC: distance and speeds 0.01, ESC_LongAccel 0.01,
  * SNS_ObjRelAccel 0.1, quality 1. */
@@ -23,14 +25,24 @@
 #define MIN_SPEED_RAW           ((uint16_t)((GW_MIN_SPEED_KMH * 250u + 8u) / 9u))
 _Static_assert(MIN_SPEED_RAW == 278u || GW_MIN_SPEED_KMH != 10u, "gw_logic: 10 km/h = 2.78 m/s");
 
-/* Consistency limits in raw units (constant-folded, no float code). */
+/* Consistency limits in raw units (constant-folded, no float code), on the
+ * measured interval dt in CAN timer ticks. The predicted gap change is
+ * (rel_prev + rel_cur) / 2 * dt: everything is scaled by 2 * RX_TICKS_PER_S
+ * so that it stays an integer, and int32 holds it: |dgap| is first bounded
+ * by GAP_STEP_MAX_RAW, |rel_sum| <= 2 x 140 m/s, dt <= the timeout. */
 #define GAP_TOL_RAW             ((int32_t)(GW_GAP_TOLERANCE_M * RAW_PER_M + 0.5f))
 #define REL_SPEED_TOL_RAW       ((int32_t)(GW_REL_SPEED_TOLERANCE_MPS * RAW_PER_M + 0.5f))
-/* Relative speed change per sensor cycle the DBC's acceleration range allows. */
-#define REL_SPEED_STEP_RAW      ((int32_t)(GW_REL_ACCEL_MAX_MPS2 * RAW_PER_M * CYCLE_MS / MS_PER_S + 0.5f))
-/* The predicted gap change is (rel_prev + rel_cur) / 2 * dt; everything is
- * scaled by 2 * MS_PER_S / CYCLE_MS so that it stays an integer. */
-#define GAP_SCALE               (2L * MS_PER_S / CYCLE_MS)
+#define GAP_SCALE               (2L * RX_TICKS_PER_S)
+#define GAP_STEP_MAX_RAW        5000L   /* 50 m: beyond 140 m/s x any timeout that fits */
+#define REL_SPEED_RAW_MAX       14000L  /* SNS_ObjRelSpeed's DBC range, 140 m/s */
+_Static_assert(REL_SPEED_RAW_MAX * SENSOR_TIMEOUT_T / RX_TICKS_PER_S < GAP_STEP_MAX_RAW,
+               "gw_logic: the gap bound is below what the relative speed can do in a timeout");
+_Static_assert(GAP_STEP_MAX_RAW * GAP_SCALE + 2 * REL_SPEED_RAW_MAX * SENSOR_TIMEOUT_T
+               + GAP_TOL_RAW * GAP_SCALE < INT32_MAX, "gw_logic: the gap consistency overflows int32");
+/* One raw step (0.01 m/s) of relative speed per REL_T_PER_STEP ticks at
+ * GW_REL_ACCEL_MAX_MPS2. */
+#define REL_T_PER_STEP          (RX_TICKS_PER_S / (GW_REL_ACCEL_MAX_MPS2 * RAW_PER_M))
+_Static_assert(RX_TICKS_PER_S % (GW_REL_ACCEL_MAX_MPS2 * RAW_PER_M) == 0, "gw_logic: REL_T_PER_STEP");
 
 #define TTC_MAX_S               60.0f   /* GW_TTC range */
 #define TTC_RAW_PER_S           1000.0f
@@ -54,42 +66,57 @@ void gw_logic_init(struct gw_logic *l, const struct gw_cal *cal, uint32_t now_ms
     l->armed = true;            /* a new ignition cycle arms the trigger */
 }
 
-/* Is this frame consistent with the previous accepted one? Also remembers
- * it as the next frame's reference. */
-static bool consistent_with_previous(struct gw_logic *l, const struct trigger_chain_sns_object_t *s)
-{
-    bool ok = false;
-    bool has_object = s->sns_obj_valid == TRIGGER_CHAIN_SNS_OBJECT_SNS_OBJ_VALID_VALID_CHOICE;
+enum consistency { CONS_NO_REFERENCE = 0, CONS_OK, CONS_MISMATCH };
 
-    if (l->prev_ok && has_object) {
-        uint8_t cycles = (uint8_t)((s->sns_alive_counter - l->prev_counter) & COUNTER_MASK);
-        int32_t dgap = (int32_t)s->sns_obj_distance - (int32_t)l->prev_gap_raw;
-        int32_t rel_sum = (int32_t)s->sns_obj_rel_speed + (int32_t)l->prev_rel_speed_raw;
-        int32_t gap_err = dgap * GAP_SCALE - rel_sum * (int32_t)cycles;
-        int32_t dspeed = (int32_t)s->sns_obj_rel_speed - (int32_t)l->prev_rel_speed_raw;
-        ok = cycles != 0u
-          && abs32(gap_err) <= GAP_TOL_RAW * GAP_SCALE
-          && abs32(dspeed) <= REL_SPEED_STEP_RAW * (int32_t)cycles + REL_SPEED_TOL_RAW;
+/* Is this frame (stamp t) consistent with the previous accepted one that had
+ * an object? A frame with an object becomes the next one's reference; one
+ * without leaves the reference as it is (the interval is measured, so a
+ * frame without object in between costs nothing). enum consistency. */
+static uint8_t consistent_with_previous(struct gw_logic *l, const struct trigger_chain_sns_object_t *s,
+                                        uint32_t t)
+{
+    if (s->sns_obj_valid != TRIGGER_CHAIN_SNS_OBJECT_SNS_OBJ_VALID_VALID_CHOICE) {
+        return CONS_NO_REFERENCE;
     }
-    l->prev_ok = has_object;
+    uint8_t res = CONS_NO_REFERENCE;
+    int32_t dt = (int32_t)(t - l->prev_t);
+
+    if (l->prev_ok && dt > 0 && dt <= SENSOR_TIMEOUT_T) {
+        int32_t dgap = (int32_t)s->sns_obj_distance - (int32_t)l->prev_gap_raw;
+        int32_t dspeed = (int32_t)s->sns_obj_rel_speed - (int32_t)l->prev_rel_speed_raw;
+        res = CONS_MISMATCH;
+        if (abs32(dgap) <= GAP_STEP_MAX_RAW
+            && abs32(dspeed) * REL_T_PER_STEP <= dt + REL_SPEED_TOL_RAW * REL_T_PER_STEP) {
+            int32_t rel_sum = (int32_t)s->sns_obj_rel_speed + (int32_t)l->prev_rel_speed_raw;
+            int32_t gap_err = dgap * GAP_SCALE - rel_sum * dt;
+            if (abs32(gap_err) <= GAP_TOL_RAW * GAP_SCALE) {
+                res = CONS_OK;
+            }
+        }
+    }
+    l->prev_ok = true;
+    l->prev_t = t;
     l->prev_gap_raw = s->sns_obj_distance;
     l->prev_rel_speed_raw = s->sns_obj_rel_speed;
-    l->prev_counter = s->sns_alive_counter;
-    return ok;
+    return res;
 }
 
+/* The decision state at the sensor frame: the ESC frame esc_age ticks older
+ * is extrapolated by its own acceleration over that age (at most its
+ * timeout: older, the input is not valid), never below standstill. */
 static void build_state(struct gw_logic *l, const struct trigger_chain_sns_object_t *s,
-                        const struct trigger_chain_esc_vehicle_dynamics_t *d)
+                        const struct trigger_chain_esc_vehicle_dynamics_t *d, int32_t esc_age)
 {
-    int32_t v_raw = d->esc_vehicle_speed;
     int32_t a_ego_raw = d->esc_long_accel;                      /* < 0 braking */
-    int32_t v_obst_raw = v_raw + s->sns_obj_rel_speed;          /* rel = obj - ego */
     int32_t a_obst_raw = a_ego_raw + (int32_t)s->sns_obj_rel_accel * REL_ACCEL_TO_CMPS2;
+    float age_s = (float)(esc_age < 0 ? 0 : esc_age > ESC_TIMEOUT_T ? ESC_TIMEOUT_T : esc_age) * S_PER_TICK;
+    float v = ((float)d->esc_vehicle_speed + (float)a_ego_raw * age_s) * CENTI;
+    float v_obst = v + (float)s->sns_obj_rel_speed * CENTI;     /* rel = obj - ego */
 
-    l->state.v_mps = (float)v_raw * CENTI;
+    l->state.v_mps = v > 0.0f ? v : 0.0f;
     l->state.a0_mps2 = a_ego_raw < 0 ? (float)(-a_ego_raw) * CENTI : 0.0f;
     l->state.gap_m = (float)s->sns_obj_distance * CENTI;
-    l->state.v_obst_mps = v_obst_raw > 0 ? (float)v_obst_raw * CENTI : 0.0f;
+    l->state.v_obst_mps = v_obst > 0.0f ? v_obst : 0.0f;
     l->state.d_obst_mps2 = a_obst_raw < 0 ? (float)(-a_obst_raw) * CENTI : 0.0f;
 }
 
@@ -120,7 +147,9 @@ bool gw_logic_on_sensor(struct gw_logic *l, const struct rx_check *rx)
 {
     const struct trigger_chain_sns_object_t *s = &rx->sensor;
     const struct trigger_chain_esc_vehicle_dynamics_t *d = &rx->dynamics;
-    bool consistent = consistent_with_previous(l, s);
+    uint32_t t = rx_check_last_time(rx, RX_CH_SENSOR);
+    uint8_t cons = consistent_with_previous(l, s, t);
+    bool consistent = cons == CONS_OK;
 
     if (!rx_check_valid(rx, RX_CH_SENSOR) || !rx_check_valid(rx, RX_CH_DYNAMICS)) {
         l->run = 0;
@@ -135,7 +164,16 @@ bool gw_logic_on_sensor(struct gw_logic *l, const struct rx_check *rx)
         no_values(l);
         return false;
     }
-    build_state(l, s, d);
+    /* A plausibility rejection that persists is reported (GW_SensorInconsistent). */
+    if (cons == CONS_MISMATCH) {
+        if (l->inconsistent_run < UINT8_MAX) {
+            l->inconsistent_run++;
+        }
+    } else if (consistent) {
+        l->inconsistent_run = 0;
+    }
+    l->status.inconsistent = l->inconsistent_run >= GW_INCONSISTENT_PERSIST;
+    build_state(l, s, d, (int32_t)(t - rx_check_last_time(rx, RX_CH_DYNAMICS)));
     l->state_valid = true;
 
     bool inevitable = false;
@@ -288,6 +326,10 @@ void gw_logic_tick(struct gw_logic *l, const struct rx_check *rx, uint32_t now_m
         l->run = 0;             /* stale or rejected input: start over */
         no_values(l);
     }
+    if (!rx_check_valid(rx, RX_CH_SENSOR)) {
+        l->inconsistent_run = 0;    /* the sensor's own trace says it now */
+        l->status.inconsistent = false;
+    }
     uint8_t st;
     if (l->latched) {
         st = TRIGGER_CHAIN_GW_STATUS_GW_STATE_TRIGGERED_CHOICE;
@@ -315,4 +357,14 @@ void gw_logic_set_link_fault(struct gw_logic *l, bool fault)
 const struct gw_decision *gw_logic_status(const struct gw_logic *l)
 {
     return &l->status;
+}
+
+uint8_t gw_logic_verdict(const struct gw_logic *l)
+{
+    return l->verdict;
+}
+
+size_t gw_logic_state_size(void)
+{
+    return sizeof(struct gw_logic);
 }

@@ -28,13 +28,21 @@
  *     probability SNS_ObjQuality >= GW_MIN_QUALITY_PCT;
  *   - the ego drives forward (ESC_DriveDirection = Forward: not at standstill,
  *     reversing or unknown) at ESC_VehicleSpeed >= GW_MIN_SPEED_KMH;
- *   - it is consistent with the previous sensor frame (consecutive counters):
- *     the gap changed by the mean relative speed times the elapsed cycles
- *     within GW_GAP_TOLERANCE_M, the relative speed by at most what
- *     GW_REL_ACCEL_MAX_MPS2 allows plus GW_REL_SPEED_TOLERANCE_MPS;
+ *   - it is consistent with the previous accepted sensor frame that had an
+ *     object (at most the DBC's timeout earlier), on the measured time
+ *     between the two (CAN timer stamps, rx_check.h): the gap changed by the
+ *     mean relative speed times that interval within GW_GAP_TOLERANCE_M, the
+ *     relative speed by at most GW_REL_ACCEL_MAX_MPS2 times the interval plus
+ *     GW_REL_SPEED_TOLERANCE_MPS; GW_INCONSISTENT_PERSIST frames in a row
+ *     that are not set GW_SensorInconsistent until a consistent one;
  *   - and it is the GW_CONFIRM_FRAMES-th such frame in a row that is
  *     inevitable. With 2 a single ghost frame never triggers; the cost is one
  *     sensor period (10 ms) of latency after the first inevitable frame.
+ *     Frames sooner than half a cycle after the last never get here
+ *     (rx_check: TooEarly), so a burst on the bus cannot confirm.
+ * The ego speed is that of the latest ESC_VehicleDynamics, extrapolated by
+ * its ESC_LongAccel over its age at the sensor frame (the two stamps'
+ * difference, at most the ESC timeout since the input is valid).
  * Then, if armed and not latched, it triggers: once. The latch opens only on
  * the re-arm command (TST_Command Arm) or a reset (new ignition cycle).
  */
@@ -42,6 +50,7 @@
 #define GW_LOGIC_H
 
 #include <stdbool.h>
+#include <stddef.h>
 #include <stdint.h>
 
 #include "decision.h"
@@ -61,9 +70,13 @@
 #define GW_CONFIRM_FRAMES           2u      /* consecutive inevitable frames */
 #define GW_MIN_SPEED_KMH            10u     /* no trigger below */
 #define GW_MIN_QUALITY_PCT          30u     /* SNS_ObjQuality: existence probability */
-#define GW_GAP_TOLERANCE_M          0.2f    /* frame-to-frame gap consistency */
+/* Frame-to-frame gap consistency: 4 sigma of the difference of two frames'
+ * distance noise at 0.1 m (1 sigma each), so that a sensor of that accuracy
+ * is not judged inconsistent; a ghost or a jump of metres still is. */
+#define GW_GAP_TOLERANCE_M          0.6f
 #define GW_REL_SPEED_TOLERANCE_MPS  0.5f
-#define GW_REL_ACCEL_MAX_MPS2       20.0f   /* SNS_ObjRelAccel's DBC range */
+#define GW_REL_ACCEL_MAX_MPS2       20      /* SNS_ObjRelAccel's DBC range */
+#define GW_INCONSISTENT_PERSIST     3u      /* frames in a row -> GW_SensorInconsistent */
 
 /* TST_Command SetCalibration (code 5) writes the calibration: CMD_Param
  * bits 7:6 the item, bits 5:0 the value.
@@ -113,10 +126,11 @@ struct gw_logic {
     decision_result_t result;
     struct gw_decision status;  /* what GW_Status reports */
     uint32_t boot_ms;
-    uint16_t prev_gap_raw;      /* the previous sensor frame, raw DBC units */
+    uint32_t prev_t;            /* the previous sensor frame with an object: its stamp */
+    uint16_t prev_gap_raw;      /* ... and its values, raw DBC units */
     int16_t prev_rel_speed_raw;
-    uint8_t prev_counter;
-    bool prev_ok;               /* it passed rx_check and had an object */
+    bool prev_ok;               /* there is one */
+    uint8_t inconsistent_run;   /* object frames in a row not consistent with their predecessor */
     bool started;               /* left Init */
     bool armed;
     bool latched;
@@ -159,5 +173,9 @@ void gw_logic_tick(struct gw_logic *l, const struct rx_check *rx, uint32_t now_m
 void gw_logic_set_link_fault(struct gw_logic *l, bool fault);
 
 const struct gw_decision *gw_logic_status(const struct gw_logic *l);
+
+/* enum gw_verdict of the last sensor frame; sizeof(struct gw_logic) (host tests). */
+uint8_t gw_logic_verdict(const struct gw_logic *l);
+size_t gw_logic_state_size(void);
 
 #endif /* GW_LOGIC_H */

@@ -17,6 +17,9 @@
 #define RX_CH_FLAG_RECEIVED     0x04u   /* at least one frame passed, ever */
 #define RX_CH_FLAG_TIMED_OUT    0x08u   /* timeout already counted */
 #define RX_CH_FLAG_PRIMED       0x10u   /* the previous frame of this input passed */
+#define RX_CH_FLAG_TIMED        0x20u   /* last_ok_t holds a frame's stamp, inside the timeout */
+#define RX_CH_FLAG_EARLY_SEEN   0x40u   /* early_t holds a dropped frame's stamp */
+#define RX_CH_FLAG_LATE_SEEN    0x80u   /* late_t holds a timeout or a late frame */
 
 #define RX_STD_ID_MAX           0x7FFu  /* 11-bit identifiers */
 #define RX_MAX_DELTA_LIMIT      (E2E_P02_COUNTER_MODULO - 1u)  /* 15: delta 0 is "repeated" */
@@ -34,17 +37,36 @@ struct rx_channel_cfg {
     uint16_t id;
     uint8_t length;             /* DLC of the database [bytes] */
     uint8_t max_delta;          /* E2EMaxDeltaCounter of the database */
-    uint16_t timeout_ms;        /* 0: event-driven, no timeout */
+    uint16_t cycle_t;           /* GenMsgCycleTime [ticks]; 0: event-driven */
+    uint16_t timeout_t;         /* TimeoutCycles x cycle [ticks]; 0: no timeout */
     bool confirm;               /* valid only from the second frame in sequence */
     const uint8_t *data_ids;
 };
+
+#define MS_TO_T(ms)             ((uint32_t)(ms) * RX_TICKS_PER_MS)
+#define SNS_CYCLE_T             MS_TO_T(TRIGGER_CHAIN_SNS_OBJECT_CYCLE_TIME_MS)
+#define SNS_TIMEOUT_T           (TRIGGER_CHAIN_SNS_OBJECT_TIMEOUT_CYCLES * SNS_CYCLE_T)
+#define ESC_CYCLE_T             MS_TO_T(TRIGGER_CHAIN_ESC_VEHICLE_DYNAMICS_CYCLE_TIME_MS)
+#define ESC_TIMEOUT_T           (TRIGGER_CHAIN_ESC_VEHICLE_DYNAMICS_TIMEOUT_CYCLES * ESC_CYCLE_T)
+_Static_assert(SNS_TIMEOUT_T <= UINT16_MAX && ESC_TIMEOUT_T <= UINT16_MAX,
+               "rx_check: a timeout beyond 655 ms does not fit the 16-bit timing fields");
+#define HOLD_T                  MS_TO_T(RX_TIMING_HOLD_MS)
+
+/* ESC_VehicleSpeed (0.01 m/s) against its history: one raw step per
+ * ESC_T_PER_STEP ticks at RX_ESC_ACCEL_MAX_MPS2. */
+#define ESC_SPEED_RAW_PER_MPS   100L
+#define ESC_T_PER_STEP          (RX_TICKS_PER_S / (RX_ESC_ACCEL_MAX_MPS2 * ESC_SPEED_RAW_PER_MPS))
+#define ESC_SPEED_TOL_RAW       ((int32_t)(RX_ESC_SPEED_TOL_MPS * ESC_SPEED_RAW_PER_MPS + 0.5f))
+_Static_assert(RX_TICKS_PER_S % (RX_ESC_ACCEL_MAX_MPS2 * ESC_SPEED_RAW_PER_MPS) == 0,
+               "rx_check: the ESC speed bound is not a whole number of ticks per step");
 
 static const struct rx_channel_cfg channel_cfg[RX_CH_COUNT] = {
     [RX_CH_SENSOR] = {
         .id = TRIGGER_CHAIN_SNS_OBJECT_FRAME_ID,
         .length = TRIGGER_CHAIN_SNS_OBJECT_LENGTH,
         .max_delta = TRIGGER_CHAIN_SNS_OBJECT_E2E_MAX_DELTA_COUNTER,
-        .timeout_ms = TRIGGER_CHAIN_SNS_OBJECT_TIMEOUT_CYCLES * TRIGGER_CHAIN_SNS_OBJECT_CYCLE_TIME_MS,
+        .cycle_t = SNS_CYCLE_T,
+        .timeout_t = SNS_TIMEOUT_T,
         .confirm = true,
         .data_ids = sensor_data_ids,
     },
@@ -52,8 +74,8 @@ static const struct rx_channel_cfg channel_cfg[RX_CH_COUNT] = {
         .id = TRIGGER_CHAIN_ESC_VEHICLE_DYNAMICS_FRAME_ID,
         .length = TRIGGER_CHAIN_ESC_VEHICLE_DYNAMICS_LENGTH,
         .max_delta = TRIGGER_CHAIN_ESC_VEHICLE_DYNAMICS_E2E_MAX_DELTA_COUNTER,
-        .timeout_ms = TRIGGER_CHAIN_ESC_VEHICLE_DYNAMICS_TIMEOUT_CYCLES
-                      * TRIGGER_CHAIN_ESC_VEHICLE_DYNAMICS_CYCLE_TIME_MS,
+        .cycle_t = ESC_CYCLE_T,
+        .timeout_t = ESC_TIMEOUT_T,
         .confirm = true,
         .data_ids = dynamics_data_ids,
     },
@@ -61,7 +83,8 @@ static const struct rx_channel_cfg channel_cfg[RX_CH_COUNT] = {
         .id = TRIGGER_CHAIN_TST_COMMAND_FRAME_ID,
         .length = TRIGGER_CHAIN_TST_COMMAND_LENGTH,
         .max_delta = TRIGGER_CHAIN_TST_COMMAND_E2E_MAX_DELTA_COUNTER,
-        .timeout_ms = 0u,
+        .cycle_t = 0u,
+        .timeout_t = 0u,
         .confirm = false,
         .data_ids = command_data_ids,
     },
@@ -103,12 +126,13 @@ static uint8_t reject_input(struct rx_check *s, struct rx_channel_state *st, uin
     return reject(s, cls);
 }
 
-void rx_check_init(struct rx_check *s, uint32_t now_ms)
+void rx_check_init(struct rx_check *s, uint32_t now)
 {
     memset(s, 0, sizeof *s);
     for (uint8_t ch = 0; ch < RX_CH_COUNT; ch++) {
-        s->ch[ch].last_ok_ms = now_ms;
+        s->ch[ch].last_ok_t = now;
         s->ch[ch].max_delta = channel_cfg[ch].max_delta;
+        s->ch[ch].cycle_t = channel_cfg[ch].cycle_t;    /* until measured */
     }
 }
 
@@ -157,6 +181,23 @@ static bool sensor_in_range(const struct trigger_chain_sns_object_t *m)
         && trigger_chain_sns_object_sns_obj_quality_is_in_range(m->sns_obj_quality);
 }
 
+static int32_t abs32(int32_t x)
+{
+    return x < 0 ? -x : x;
+}
+
+/* ESC_VehicleSpeed against the last accepted one, dt ticks earlier (dt < 0:
+ * none within the timeout): no faster change than RX_ESC_ACCEL_MAX_MPS2. */
+static bool dynamics_follow_history(const struct trigger_chain_esc_vehicle_dynamics_t *m,
+                                    const struct trigger_chain_esc_vehicle_dynamics_t *prev, int32_t dt)
+{
+    if (dt < 0) {
+        return true;
+    }
+    int32_t dv = (int32_t)m->esc_vehicle_speed - (int32_t)prev->esc_vehicle_speed;
+    return abs32(dv) * ESC_T_PER_STEP <= dt + ESC_SPEED_TOL_RAW * ESC_T_PER_STEP;
+}
+
 static bool dynamics_in_range(const struct trigger_chain_esc_vehicle_dynamics_t *m)
 {
     return trigger_chain_esc_vehicle_dynamics_esc_brake_pedal_is_in_range(m->esc_brake_pedal)
@@ -174,8 +215,9 @@ static bool command_in_range(const struct trigger_chain_tst_command_t *m)
         && trigger_chain_tst_command_cmd_mac_is_in_range(m->cmd_mac);
 }
 
-/* Unpack, range-check and, if it passes, store. */
-static bool decode_and_store(struct rx_check *s, uint8_t ch, const uint8_t *data, uint8_t len)
+/* Unpack, range-check and, if it passes, store. dt: ticks since the
+ * input's last accepted frame, -1 when there is none inside the timeout. */
+static bool decode_and_store(struct rx_check *s, uint8_t ch, const uint8_t *data, uint8_t len, int32_t dt)
 {
     switch (ch) {
     case RX_CH_SENSOR: {
@@ -188,7 +230,8 @@ static bool decode_and_store(struct rx_check *s, uint8_t ch, const uint8_t *data
     }
     case RX_CH_DYNAMICS: {
         struct trigger_chain_esc_vehicle_dynamics_t m;
-        if (trigger_chain_esc_vehicle_dynamics_unpack(&m, data, len) != 0 || !dynamics_in_range(&m)) {
+        if (trigger_chain_esc_vehicle_dynamics_unpack(&m, data, len) != 0 || !dynamics_in_range(&m)
+            || !dynamics_follow_history(&m, &s->dynamics, dt)) {
             return false;
         }
         s->dynamics = m;
@@ -208,8 +251,20 @@ static bool decode_and_store(struct rx_check *s, uint8_t ch, const uint8_t *data
     }
 }
 
+/* A cyclic input's accepted frame, dt ticks after the previous accepted one
+ * that was its direct predecessor (counter delta steps): the running mean
+ * cycle and jitter. Shifts, no division on the path to the decision. */
+static void measure_cycle(struct rx_channel_state *st, int32_t dt, uint8_t steps)
+{
+    int32_t interval = steps > 1u ? dt / steps : dt;
+    int32_t dev = interval - (int32_t)st->cycle_t;
+
+    st->cycle_t = (uint16_t)((int32_t)st->cycle_t + (dev >> RX_CYCLE_AVG_SHIFT));
+    st->jitter_t = (uint16_t)((int32_t)st->jitter_t + ((abs32(dev) - (int32_t)st->jitter_t) >> RX_CYCLE_AVG_SHIFT));
+}
+
 uint8_t rx_check_frame(struct rx_check *s, uint32_t id, uint8_t flags, uint8_t dlc,
-                       const uint8_t *data, uint32_t now_ms)
+                       const uint8_t *data, uint32_t t_rx)
 {
     if ((flags & (RX_FRAME_EXTENDED | RX_FRAME_REMOTE)) != 0u || id > RX_STD_ID_MAX) {
         return reject(s, RX_CLASS_UNKNOWN_ID);
@@ -232,7 +287,26 @@ uint8_t rx_check_frame(struct rx_check *s, uint32_t id, uint8_t flags, uint8_t d
         return reject_input(s, st, RX_CLASS_BAD_CRC);
     }
 
+    /* Measured time since the last accepted frame of this input. */
+    int32_t dt = -1;
+    if ((st->flags & RX_CH_FLAG_TIMED) != 0u) {
+        dt = (int32_t)(t_rx - st->last_ok_t);
+        if (dt < (int32_t)(cfg->cycle_t * RX_EARLY_SHARE_PCT / 100u)) {
+            /* Not part of the sequence: dropped, and nothing else changes
+             * (the genuine next frame still follows the last accepted). */
+            st->early_t = t_rx;
+            st->flags |= RX_CH_FLAG_EARLY_SEEN;
+            return reject(s, RX_CLASS_TOO_EARLY);
+        }
+        if (dt > (int32_t)cfg->timeout_t) {
+            st->late_t = t_rx;              /* later than the timeout (poll had not run) */
+            st->flags |= RX_CH_FLAG_LATE_SEEN;
+            dt = -1;
+        }
+    }
+
     uint8_t counter = e2e_p02_counter(data);
+    uint8_t steps = (uint8_t)((counter - st->last_counter) & (E2E_P02_COUNTER_MODULO - 1u));
     bool initial = (st->flags & RX_CH_FLAG_SYNCED) == 0u;
     if (!initial) {
         enum e2e_p02_sequence seq = e2e_p02_check_sequence(st->last_counter, counter, st->max_delta);
@@ -251,11 +325,17 @@ uint8_t rx_check_frame(struct rx_check *s, uint32_t id, uint8_t flags, uint8_t d
     st->last_counter = counter;
     st->flags |= RX_CH_FLAG_SYNCED;
 
-    if (!decode_and_store(s, ch, data, dlc)) {
+    if (!decode_and_store(s, ch, data, dlc, dt)) {
         return reject_input(s, st, RX_CLASS_OUT_OF_RANGE);
     }
 
-    st->last_ok_ms = now_ms;
+    if (dt >= 0 && (st->flags & RX_CH_FLAG_PRIMED) != 0u && !initial) {
+        measure_cycle(st, dt, steps);
+    }
+    st->last_ok_t = t_rx;
+    if (cfg->timeout_t != 0u) {
+        st->flags |= RX_CH_FLAG_TIMED;
+    }
     if ((st->flags & RX_CH_FLAG_PRIMED) != 0u || !cfg->confirm) {
         st->flags |= RX_CH_FLAG_VALID;
     }
@@ -265,7 +345,29 @@ uint8_t rx_check_frame(struct rx_check *s, uint32_t id, uint8_t flags, uint8_t d
     return initial ? RX_SYNCED : RX_ACCEPTED;
 }
 
-uint8_t rx_check_poll(struct rx_check *s, uint32_t now_ms)
+/* The timing state of a cyclic input at now (rx_check.h). */
+static uint8_t timing_state(const struct rx_channel_cfg *cfg, struct rx_channel_state *st, uint32_t now)
+{
+    if ((st->flags & RX_CH_FLAG_EARLY_SEEN) != 0u && (int32_t)(now - st->early_t) >= (int32_t)HOLD_T) {
+        st->flags &= (uint8_t)~RX_CH_FLAG_EARLY_SEEN;       /* also keeps the difference wrap-safe */
+    }
+    if ((st->flags & RX_CH_FLAG_LATE_SEEN) != 0u && (int32_t)(now - st->late_t) >= (int32_t)HOLD_T) {
+        st->flags &= (uint8_t)~RX_CH_FLAG_LATE_SEEN;
+    }
+    if ((st->flags & RX_CH_FLAG_EARLY_SEEN) != 0u) {
+        return RX_TIMING_TOO_EARLY;
+    }
+    if ((st->flags & (RX_CH_FLAG_LATE_SEEN | RX_CH_FLAG_TIMED_OUT)) != 0u) {
+        return RX_TIMING_LATE;
+    }
+    int32_t off = abs32((int32_t)st->cycle_t - (int32_t)cfg->cycle_t);
+    if (off * 100 > (int32_t)cfg->cycle_t * (int32_t)RX_CYCLE_TOL_PCT) {
+        return RX_TIMING_OFF_CYCLE;
+    }
+    return RX_TIMING_NOMINAL;
+}
+
+uint8_t rx_check_poll(struct rx_check *s, uint32_t now)
 {
     uint8_t timeouts = 0;
 
@@ -273,18 +375,42 @@ uint8_t rx_check_poll(struct rx_check *s, uint32_t now_ms)
         const struct rx_channel_cfg *cfg = &channel_cfg[ch];
         struct rx_channel_state *st = &s->ch[ch];
 
-        if (cfg->timeout_ms == 0u || (st->flags & RX_CH_FLAG_TIMED_OUT) != 0u) {
+        if (cfg->timeout_t == 0u) {
             continue;
         }
-        /* Signed difference: wrap-safe, and a frame stamped after now_ms
+        /* Signed difference: wrap-safe, and a frame stamped after now
          * (a caller with an older timestamp) is never a timeout. */
-        if ((int32_t)(now_ms - st->last_ok_ms) > (int32_t)cfg->timeout_ms) {
-            st->flags = RX_CH_FLAG_TIMED_OUT | (st->flags & RX_CH_FLAG_RECEIVED);
+        if ((st->flags & RX_CH_FLAG_TIMED_OUT) == 0u
+            && (int32_t)(now - st->last_ok_t) > (int32_t)cfg->timeout_t) {
+            st->flags &= (uint8_t)(RX_CH_FLAG_RECEIVED | RX_CH_FLAG_EARLY_SEEN);
+            st->flags |= RX_CH_FLAG_TIMED_OUT | RX_CH_FLAG_LATE_SEEN;
+            st->late_t = now;
             count(s, RX_CLASS_TIMEOUT);
             timeouts++;
         }
+        st->timing = timing_state(cfg, st, now);
     }
     return timeouts;
+}
+
+uint8_t rx_check_timing(const struct rx_check *s, uint8_t ch)
+{
+    return ch < RX_CH_COUNT ? s->ch[ch].timing : RX_TIMING_NOMINAL;
+}
+
+uint16_t rx_check_cycle(const struct rx_check *s, uint8_t ch)
+{
+    return ch < RX_CH_COUNT ? s->ch[ch].cycle_t : 0u;
+}
+
+uint16_t rx_check_jitter(const struct rx_check *s, uint8_t ch)
+{
+    return ch < RX_CH_COUNT ? s->ch[ch].jitter_t : 0u;
+}
+
+uint32_t rx_check_last_time(const struct rx_check *s, uint8_t ch)
+{
+    return ch < RX_CH_COUNT ? s->ch[ch].last_ok_t : 0u;
 }
 
 void rx_check_lost_sync(struct rx_check *s)

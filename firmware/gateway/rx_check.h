@@ -16,11 +16,34 @@
  *   4. alive counter: repeated, or more than the tolerated
  *      gap skipped (the reference then resynchronises to
  *      this frame, so the next consecutive frame passes)   -> BAD_COUNTER
+ *   4a. timing: a cyclic input's frame that comes less than
+ *      RX_EARLY_SHARE_PCT of its DBC cycle after the input's
+ *      last accepted frame (measured on the frames' CAN
+ *      timer stamps) is dropped: not used, not a reference,
+ *      the input's sequence and validity untouched         -> TOO_EARLY
  *   5. every signal within its DBC [min, max] (object
- *      fields only when SNS_ObjValid = 1)                  -> OUT_OF_RANGE
+ *      fields only when SNS_ObjValid = 1), and
+ *      ESC_VehicleSpeed within what its own last accepted
+ *      value allows: +- RX_ESC_ACCEL_MAX_MPS2 x the measured
+ *      interval + RX_ESC_SPEED_TOL_MPS (while that value is
+ *      fresh, i.e. inside the timeout)                      -> OUT_OF_RANGE
  * A cyclic input with no frame passing all checks for more than
  * TimeoutCycles x GenMsgCycleTime (DBC) is a TIMEOUT, counted once per loss;
  * it also drops the counter reference.
+ *
+ * Time: every time argument is the CAN controller's timer extended to 32
+ * bits (can.h: CAN timer ticks of RX_TICK_US), a frame's being its stamp
+ * (CANSTM at RXOK), not the instant it was drained.
+ *
+ * Timing supervision of each cyclic input (rx_check_timing()): the measured
+ * cycle (a running mean of the intervals between accepted frames, per
+ * counter step, weight 2^-RX_CYCLE_AVG_SHIFT) and its jitter (running mean
+ * of the absolute deviation). Nominal while the mean is within
+ * RX_CYCLE_TOL_PCT of the DBC's cycle; OffCycle outside; Late for
+ * RX_TIMING_HOLD_MS after the input timed out or a frame came later than
+ * the timeout, and while it stays timed out; TooEarly for
+ * RX_TIMING_HOLD_MS after a frame was dropped as too early. The first
+ * applicable of TooEarly, Late, OffCycle, Nominal is reported.
  *
  * Synchronisation and validity: the first good frame after start-up or a
  * timeout sets the counter reference (RX_SYNCED). A cyclic input is valid
@@ -58,8 +81,37 @@ enum rx_class {
     RX_CLASS_TIMEOUT,
     RX_CLASS_RX_OVERRUN,
     RX_CLASS_BUS_OFF,
+    RX_CLASS_TOO_EARLY,         /* earlier than RX_EARLY_SHARE_PCT of the cycle */
     RX_CLASS_COUNT
 };
+
+/* Timing state of a cyclic input; the values of GW_SensorTiming (DBC). */
+enum rx_timing {
+    RX_TIMING_NOMINAL = 0,
+    RX_TIMING_LATE,
+    RX_TIMING_OFF_CYCLE,
+    RX_TIMING_TOO_EARLY,
+};
+
+#define RX_TICK_US              10u     /* can.h CAN_TIMER_TICK_US */
+#define RX_TICKS_PER_MS         (1000L / RX_TICK_US)
+#define RX_TICKS_PER_S          (1000000L / RX_TICK_US)
+/* A frame sooner than this share of the DBC cycle after the last one is no
+ * part of the sequence: a genuine sensor's cycle jitter (+-20 % of the
+ * period per frame, +-40 % on an interval) and the bus's queueing (a few
+ * frame times, ~1 ms at 80 % load) stay above it; a burst from a second
+ * sender on the bus does not. */
+#define RX_EARLY_SHARE_PCT      50u
+/* The measured cycle may differ from the DBC's by this much before the
+ * timing state says OffCycle. */
+#define RX_CYCLE_TOL_PCT        25u
+#define RX_CYCLE_AVG_SHIFT      3       /* running means: new = old + (x - old) / 2^3 */
+#define RX_TIMING_HOLD_MS       500u    /* a Late or TooEarly stays on GW_Status this long */
+/* ESC_VehicleSpeed against its own history: no car changes its speed
+ * faster than ESC_LongAccel's DBC range (20 m/s^2, twice what tyres on dry
+ * asphalt transmit), plus the wheel-speed quantisation. */
+#define RX_ESC_ACCEL_MAX_MPS2   20
+#define RX_ESC_SPEED_TOL_MPS    0.5f
 
 /* What rx_check_frame() did with a frame. */
 enum rx_result {
@@ -77,10 +129,15 @@ enum rx_result {
 #define RX_COUNTER_MAX          UINT16_MAX  /* counters saturate here */
 
 struct rx_channel_state {
-    uint32_t last_ok_ms;        /* time of the last frame that passed [ms] */
+    uint32_t last_ok_t;         /* stamp of the last frame that passed [CAN timer ticks] */
+    uint32_t early_t;           /* stamp of the last frame dropped as too early */
+    uint32_t late_t;            /* when the input last timed out or a frame came late */
+    uint16_t cycle_t;           /* measured cycle, running mean [ticks] */
+    uint16_t jitter_t;          /* mean absolute deviation of the intervals from it [ticks] */
     uint8_t last_counter;       /* its alive counter */
     uint8_t max_delta;          /* 1 + tolerated number of lost frames */
     uint8_t flags;              /* RX_CH_FLAG_* (rx_check.c) */
+    uint8_t timing;             /* enum rx_timing, updated by rx_check_poll() */
 };
 
 struct rx_check {
@@ -93,22 +150,30 @@ struct rx_check {
     bool command_pending;       /* a new command passed (cleared by its consumer) */
 };
 
-/* Reset everything; timeouts count from now_ms. Tolerated gap from the DBC
+/* Reset everything; timeouts count from now. Tolerated gap from the DBC
  * (E2EMaxDeltaCounter = 1: none). */
-void rx_check_init(struct rx_check *s, uint32_t now_ms);
+void rx_check_init(struct rx_check *s, uint32_t now);
 
 /* Tolerate up to gap lost frames between two accepted counters (0..14);
  * larger values are clamped. */
 void rx_check_set_tolerated_gap(struct rx_check *s, uint8_t gap);
 
-/* Check one received frame; data holds min(dlc, 8) bytes. Returns an
- * enum rx_result (RX_REJECTED_BASE + class when rejected). */
+/* Check one received frame stamped t_rx; data holds min(dlc, 8) bytes.
+ * Returns an enum rx_result (RX_REJECTED_BASE + class when rejected). */
 uint8_t rx_check_frame(struct rx_check *s, uint32_t id, uint8_t flags, uint8_t dlc,
-                       const uint8_t *data, uint32_t now_ms);
+                       const uint8_t *data, uint32_t t_rx);
 
-/* Timeout supervision, at least once per tick. Returns the number of inputs
- * that timed out now. */
-uint8_t rx_check_poll(struct rx_check *s, uint32_t now_ms);
+/* Timeout and timing supervision, at least once per tick. Returns the
+ * number of inputs that timed out now. */
+uint8_t rx_check_poll(struct rx_check *s, uint32_t now);
+
+/* The cyclic input's timing state (enum rx_timing) as of the last poll,
+ * its measured cycle and jitter [ticks], and the stamp of its last
+ * accepted frame. */
+uint8_t rx_check_timing(const struct rx_check *s, uint8_t ch);
+uint16_t rx_check_cycle(const struct rx_check *s, uint8_t ch);
+uint16_t rx_check_jitter(const struct rx_check *s, uint8_t ch);
+uint32_t rx_check_last_time(const struct rx_check *s, uint8_t ch);
 
 /* The receiver missed frames it cannot count (bus-off, a reset of the
  * controller): every input drops its counter reference and validity, so

@@ -5,6 +5,7 @@
 #   make test        the whole suite (starts its own benches)
 #   make flash-hw BOARD=gateway|transmitter|rim   program a real board with avrdude (docs/hil.md)
 #
+# `make firmware DBC=path` builds the gateway from another CAN database.
 # Other targets: deps, firmware, simbench (the bench binary), stop-sim, sim-status,
 # bench (the figures of docs/performance.md, also `make benchmark`; benchmark-quick:
 # its smoke test), profile (callgrind: where the bench's instructions go),
@@ -62,7 +63,7 @@ $(VENV)/.installed: pyproject.toml
 venv: $(VENV)/.installed
 
 firmware: apt-deps venv
-	@$(MAKE) --no-print-directory -C firmware BUILD=$(BUILD)/firmware BUILD_ID=$(BUILD_ID)
+	@$(MAKE) --no-print-directory -C firmware BUILD=$(BUILD)/firmware BUILD_ID=$(BUILD_ID) $(if $(DBC),DBC=$(abspath $(DBC)))
 
 simbench: $(BENCH_BIN)
 

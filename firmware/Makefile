@@ -53,7 +53,12 @@ COMMON_SRCS := $(sort $(wildcard common/*.c))
 # ---- code generated from the CAN database -----------------------------------
 VENV_PY   ?= $(ROOT)/.venv/bin/python
 CANTOOLS  := $(VENV_PY) -m cantools
-DBC       := $(ROOT)/dbc/trigger_chain.dbc
+# Another database: make DBC=path (its SNS_Object cycle and timeout, ...); the
+# build keeps a copy as $(BUILD)/trigger_chain.dbc, which the harness reads
+# (the scenarios' default sensor period).
+DBC       ?= $(ROOT)/dbc/trigger_chain.dbc
+override DBC := $(abspath $(DBC))
+BUILD_DBC := $(BUILD)/trigger_chain.dbc
 GEN_E2E   := $(ROOT)/dbc/gen_e2e.py
 GEN_DIR   := $(BUILD)/gen
 GEN_C     := $(GEN_DIR)/trigger_chain.c
@@ -190,14 +195,18 @@ $(HOST_LIB): $(HOST_SRCS) $(wildcard gateway/*.h common/*.h) $(GEN_C) $(GEN_H) $
 .PHONY: all size clean host gateway-host gen
 .DEFAULT_GOAL := all
 
-gen: $(GEN_C) $(GEN_H) $(GEN_E2E_H)
+gen: $(GEN_C) $(GEN_H) $(GEN_E2E_H) $(BUILD_DBC)
 
 # `host` builds every host library; `gateway-host` only the gateway's.
 gateway-host: $(HOST_LIB)
 
 host: gateway-host
 
-all: $(ELFS) $(HEXS) $(BUILD_ID_FILE)
+$(BUILD_DBC): $(DBC)
+	@mkdir -p $(@D)
+	@cp $< $@
+
+all: $(ELFS) $(HEXS) $(BUILD_ID_FILE) $(BUILD_DBC)
 	$(print_size)
 
 size: $(ELFS)

@@ -124,7 +124,8 @@ def build_plant(sc: Scenario, venting: bool) -> Plant:
                            dropout_prob=sen["dropout"], range_m=sen["range_m"], seed=sen["seed"],
                            t_first_s=0.0, ghost_at_s=sen["ghost_at_s"], ghost_gap_m=sen["ghost_gap_m"],
                            stop_at_s=sen["stop_at_s"], invalid_from_s=sen["invalid_from_s"],
-                           lost_from_s=obs_s["leave_lane_s"])
+                           lost_from_s=obs_s["leave_lane_s"], jitter_s=sen["jitter_s"],
+                           jitter_dist=sen["jitter_dist"])
     return Plant(scene, sensor, wheels, reverse, ego_s["speed_kmh"] * KMH, leaves)
 
 

@@ -7,6 +7,12 @@ with the DataIDList of the DBC's ``E2EDataIDs`` attribute), frames that do not
 decode, identifiers the DBC does not know, and the bus load (real bit-stuffed
 frame lengths over the elapsed time). A live table in a terminal, plain text
 when piped.
+
+Below the table, the gateway's supervision as its own frames report it: how
+many GW_Status frames gave each value of GW_State, GW_SensorTiming and
+GW_SensorInconsistent (and when each first appeared), and the rejection
+counters of the last GW_RejectCounters that are not zero: why a trigger did
+not come is readable from a log.
 """
 from __future__ import annotations
 
@@ -27,6 +33,9 @@ from .dbc import DBC_PATH, E2E_COUNTER_MODULO, data_ids
 DEFAULT_DBC = DBC_PATH
 DEFAULT_BITRATE = 500_000
 RECV_STEP_S = 0.05             # how often the live table refreshes (bus time)
+# The gateway's own report of its inputs (docs/can_database.md): tallied per value.
+SUPERVISED = ("GW_State", "GW_SensorTiming", "GW_SensorInconsistent")
+COUNTERS_MESSAGE = "GW_RejectCounters"
 
 
 def cycle_time_s(msg) -> float | None:
@@ -86,6 +95,9 @@ class Inspector:
             self._msgs[key] = m
             self.by_id[key] = MessageStats(m.name, cycle_time_s(m), data_ids(m))
         self.unknown: dict[tuple[int, bool], int] = {}
+        # signal -> value -> [frames, first time]
+        self.supervision: dict[str, dict[str, list]] = {}
+        self.counters: dict[str, int] = {}
         self.frames = 0
         self.bits = 0
         self.t_first: float | None = None
@@ -120,6 +132,8 @@ class Inspector:
             st.signals = dbmsg.decode(data, decode_choices=True, scaling=True)
         except Exception:            # cantools raises several types for bad frames
             st.decode_errors += 1
+        else:
+            self._supervise(dbmsg, st.signals, t)
         if st.data_ids and len(data) >= 2:
             counter = data[1] & 0x0F
             crc = compute_profile2_crc(data, st.data_ids[counter])
@@ -128,6 +142,28 @@ class Inspector:
             if st.last_counter is not None and counter != (st.last_counter + 1) % E2E_COUNTER_MODULO:
                 st.counter_errors += 1
             st.last_counter = counter
+
+    def _supervise(self, dbmsg, signals: dict, t: float) -> None:
+        for name in SUPERVISED:
+            if name in signals:
+                tally = self.supervision.setdefault(name, {}).setdefault(str(signals[name]), [0, t])
+                tally[0] += 1
+        if dbmsg.name == COUNTERS_MESSAGE:
+            self.counters = {k: int(v) for k, v in signals.items()}
+
+    def supervision_lines(self) -> list[str]:
+        out = []
+        for name in SUPERVISED:
+            values = self.supervision.get(name)
+            if values:
+                parts = [f"{v} {n} (from {t0:.3f} s)" for v, (n, t0) in
+                         sorted(values.items(), key=lambda kv: kv[1][1])]
+                out.append(f"{name}: " + ", ".join(parts))
+        nonzero = {k: v for k, v in self.counters.items() if v}
+        if self.counters:
+            out.append(f"{COUNTERS_MESSAGE} (last): "
+                       + (", ".join(f"{k}={v}" for k, v in nonzero.items()) if nonzero else "all 0"))
+        return out
 
     @property
     def elapsed_s(self) -> float:
@@ -181,6 +217,7 @@ class Inspector:
         load = self.bus_load
         out.append(f"frames {self.frames}, {self.elapsed_s:.3f} s, bus load "
                    f"{'-' if load is None else f'{load * 100:.1f} %'} at {self.bitrate} bit/s")
+        out.extend(self.supervision_lines())
         return "\n".join(out)
 
     def table(self):
@@ -198,6 +235,9 @@ class Inspector:
                       "-" if r["counter_errors"] is None else str(r["counter_errors"]),
                       "-" if r["crc_errors"] is None else str(r["crc_errors"]),
                       r["signals"])
+        lines = self.supervision_lines()
+        if lines:
+            t.caption = "\n".join(lines)
         return t
 
 

@@ -17,6 +17,7 @@ that much; negative, the kinematics pass through the obstacle by that much
 """
 from __future__ import annotations
 
+import math
 import sys
 
 from dataclasses import dataclass
@@ -165,3 +166,73 @@ def min_gap(v_mps: float, a0_mps2: float, gap_m: float, v_obst_mps: float, d_obs
             t_collision = best_t     # not resolved finer than the minimum itself
     return OracleResult(best_gap, best_t, collision, t_collision if collision else None,
                         v_rel_collision if collision else None, t_stop)
+
+
+# -- the decision window over a sequence of sensor frames ---------------------------
+
+BAND_M = 0.3              # docs/decision.md: the firmware's and the oracle's answers may differ inside +-0.3 m
+CONFIRM_FRAMES = 2        # the gateway confirms on its second inevitable frame (gw_logic.h)
+MIN_SPEED_MPS = 10 / 3.6  # no decision below (gw_logic.h)
+
+
+@dataclass(frozen=True)
+class SensorFrame:
+    """One SNS_Object frame as sent, with the ego's state the gateway pairs it
+    with: t_s when it was sent; has_object False for a dropped detection
+    (SNS_ObjValid = 0; the other fields are then ignored). Ego speed and
+    acceleration (signed, negative braking) at the frame; the object's gap,
+    relative speed and acceleration (object minus ego) from the frame."""
+    t_s: float
+    has_object: bool
+    v_mps: float = 0.0
+    a_mps2: float = 0.0
+    gap_m: float = 0.0
+    rel_speed_mps: float = 0.0
+    rel_accel_mps2: float = 0.0
+
+
+@dataclass(frozen=True)
+class Window:
+    t_start_s: float | None   # first frame whose minimum gap is <= +BAND_M: no trigger before
+    t_end_s: float | None     # first frame whose minimum gap is <= -BAND_M
+    t_latest_s: float | None  # the CONFIRM_FRAMES-th frame with an object from t_end on: the trigger by then
+
+
+def frame_min_gap(f: SensorFrame, cal: Calibration = Calibration()) -> float:
+    """The oracle's minimum gap for one frame (inf where the gateway does not
+    decide: no object, ego below 10 km/h). The DBC's sign conventions: the
+    obstacle speed is ego + relative (never negative), its deceleration
+    -(ego accel + relative accel)."""
+    if not f.has_object or f.v_mps < MIN_SPEED_MPS:
+        return math.inf
+    a0 = max(0.0, -f.a_mps2)
+    v_o = max(0.0, f.v_mps + f.rel_speed_mps)
+    d_o = max(0.0, -(f.a_mps2 + f.rel_accel_mps2))
+    # the ego's stopping distance under maximal braking is at most this (the
+    # obstacle never reverses): no integration where the gap is far larger
+    if f.gap_m - (f.v_mps * (cal.t_dead_s + cal.t_ramp_s) + f.v_mps ** 2 / (2 * cal.d_max_mps2)) > 10 * BAND_M:
+        return math.inf
+    return min_gap(f.v_mps, min(a0, cal.d_max_mps2), max(0.0, f.gap_m), v_o, d_o, cal).min_gap_m
+
+
+def trigger_window(frames: list[SensorFrame], cal: Calibration = Calibration(),
+                   band_m: float = BAND_M, confirm: int = CONFIRM_FRAMES) -> Window:
+    """Issue 12's window over the frames the sensor actually sent: from the
+    first frame at which the minimum gap is <= +band_m to the first at which it
+    is <= -band_m; the trigger is due by the confirm-th frame with an object
+    from there on (frames without one, the dropped detections, in between)."""
+    t_start = t_end = t_latest = None
+    seen = 0
+    for f in sorted(frames, key=lambda f: f.t_s):
+        if t_end is None:
+            g = frame_min_gap(f, cal)
+            if t_start is None and g <= band_m:
+                t_start = f.t_s
+            if g <= -band_m:
+                t_end = f.t_s
+        if t_end is not None and f.has_object:
+            seen += 1
+            if seen == confirm:
+                t_latest = f.t_s
+                break
+    return Window(t_start, t_end, t_latest)

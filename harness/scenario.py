@@ -16,6 +16,22 @@ from typing import Any
 
 REQUIRED = object()
 OPTIONAL = object()          # no default: absent means "not used" (e.g. no braking)
+DBC_CYCLE = object()         # default: SNS_Object's GenMsgCycleTime in the firmware build's DBC
+
+
+def build_dbc_path() -> Path:
+    """The DBC the firmware in paths.FIRMWARE was built from (firmware/Makefile
+    copies it there), else the project's."""
+    from . import dbc, paths
+    built = paths.FIRMWARE / "trigger_chain.dbc"
+    return built if built.exists() else dbc.DBC_PATH
+
+
+def sensor_cycle_s(dbc_path: str | Path | None = None) -> float:
+    """SNS_Object's GenMsgCycleTime [s] in dbc_path (default: the build's DBC)."""
+    from . import dbc
+    db = dbc.database(str(dbc_path or build_dbc_path()))
+    return db.get_message_by_name("SNS_Object").cycle_time / 1000.0
 
 
 @dataclass(frozen=True)
@@ -52,7 +68,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "leave_lane_s": Key(float, OPTIONAL, 0.0, 600.0, doc="the obstacle leaves the lane (the sensor loses it)"),
     },
     "sensor": {
-        "period_s": Key(float, 0.01, 0.005, 0.2, doc="frame period (the DBC: SNS_Object every 10 ms)"),
+        "period_s": Key(float, DBC_CYCLE, 0.005, 0.2,
+                        doc="frame period; default: SNS_Object's GenMsgCycleTime in the DBC of the firmware build"),
+        "jitter_s": Key(float, 0.0, 0.0, 0.1, doc="cycle jitter: each frame's instant off its nominal one, "
+                                                  "up to this (uniform) or with this standard deviation (normal)"),
+        "jitter_dist": Key(str, "uniform", choices=("uniform", "normal"), doc="the jitter's distribution"),
         "latency_s": Key(float, 0.0, 0.0, 0.5, doc="measurement to frame on the bus"),
         "distance_noise_m": Key(float, 0.0, 0.0, 5.0, doc="standard deviation of the distance"),
         "dropout": Key(float, 0.0, 0.0, 1.0, doc="probability that a frame is not sent"),
@@ -144,7 +164,9 @@ class Scenario:
         return self.values[""]["duration_s"]
 
 
-def parse(text: str, path: str = "<scenario>") -> Scenario:
+def parse(text: str, path: str = "<scenario>", dbc_path: str | Path | None = None) -> Scenario:
+    """dbc_path: the DBC whose SNS_Object cycle is the default sensor period
+    (default: the firmware build's, build_dbc_path())."""
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -171,9 +193,16 @@ def parse(text: str, path: str = "<scenario>") -> Scenario:
                 raise ScenarioError(f"{path}: {section + '.' if section else ''}{key}: required key missing")
             elif spec.default is OPTIONAL:
                 out[key] = None
+            elif spec.default is DBC_CYCLE:
+                out[key] = sensor_cycle_s(dbc_path)
             else:
                 out[key] = spec.default
         values[section] = out
+    sen = values["sensor"]
+    span = {"uniform": 1.0, "normal": 3.0}[sen["jitter_dist"]]
+    if sen["jitter_s"] * span >= sen["period_s"] / 2:
+        raise ScenarioError(f"{path}: sensor.jitter_s: {sen['jitter_s']} s ({sen['jitter_dist']}) must reach "
+                            f"less than half the period ({sen['period_s']} s): frames would change order")
     dur = values[""]["duration_s"]
     for section, keys in values.items():
         for key, v in keys.items():
@@ -183,7 +212,7 @@ def parse(text: str, path: str = "<scenario>") -> Scenario:
     return Scenario(path, values)
 
 
-def load(path: str | Path) -> Scenario:
+def load(path: str | Path, dbc_path: str | Path | None = None) -> Scenario:
     p = Path(path)
     try:
         text = p.read_text()
@@ -191,7 +220,7 @@ def load(path: str | Path) -> Scenario:
         raise ScenarioError(f"{p}: no such scenario file") from None
     except (IsADirectoryError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"{p}: cannot read the scenario: {exc}") from None
-    return parse(text, str(p))
+    return parse(text, str(p), dbc_path)
 
 
 LIBRARY = Path(__file__).resolve().parents[1] / "plant" / "scenarios"

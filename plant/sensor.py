@@ -2,7 +2,11 @@
 done elsewhere from the project's DBC).
 
 A sample is taken every ``period_s``; sample k describes the scene at
-``t_measured_s = t_first_s + k*period_s`` and is output ``latency_s`` later (``t_s``).
+``t_measured_s = t_first_s + k*period_s + j_k`` and is output ``latency_s`` later (``t_s``).
+``j_k`` is the cycle's jitter (a radar's cycle varies with its load): 0 by default,
+else drawn per sample from its own seeded generator, uniform in ``[-jitter_s, jitter_s]``
+or normal with standard deviation ``jitter_s`` (cut at 3 sigma); the sample times stay
+in order (``jitter_s`` below half the period, resp. a sixth of it).
 Distance, relative speed and relative acceleration get independent Gaussian noise from
 a seeded generator; each sample is dropped (``valid=False``) with probability
 ``dropout_prob``; a target beyond ``range_m`` (or no target at all) is not valid.
@@ -35,6 +39,10 @@ DEFAULT_REL_SPEED_SD_MPS = 0.1 / 3.6
 DEFAULT_REL_ACCEL_SD_MPS2 = 0.3
 #: range limit, m
 DEFAULT_RANGE_M = 200.0
+#: the cycle jitter's distributions, and how far each reaches in units of jitter_s
+JITTER_DISTS = ("uniform", "normal")
+JITTER_SPAN = {"uniform": 1.0, "normal": 3.0}
+JITTER_STREAM = 0x6A17      # the jitter generator's second seed word
 
 
 @dataclass(frozen=True)
@@ -66,9 +74,14 @@ class ForwardSensor:
                  rel_accel_sd_mps2: float = DEFAULT_REL_ACCEL_SD_MPS2, dropout_prob: float = 0.0,
                  range_m: float = DEFAULT_RANGE_M, seed: int = 0, t_first_s: Optional[float] = None,
                  ghost_at_s: Sequence[float] = (), ghost_gap_m: float = 2.0, stop_at_s: Optional[float] = None,
-                 invalid_from_s: Optional[float] = None, lost_from_s: Optional[float] = None):
+                 invalid_from_s: Optional[float] = None, lost_from_s: Optional[float] = None,
+                 jitter_s: float = 0.0, jitter_dist: str = "uniform"):
         if period_s <= 0 or latency_s < 0:
             raise ValueError("period must be > 0 and latency >= 0")
+        if jitter_dist not in JITTER_DISTS:
+            raise ValueError(f"jitter_dist must be one of {', '.join(JITTER_DISTS)}, not {jitter_dist!r}")
+        if not 0.0 <= jitter_s * JITTER_SPAN[jitter_dist] < period_s / 2:
+            raise ValueError(f"jitter_s {jitter_s} ({jitter_dist}) would reorder samples of period {period_s} s")
         if not 0.0 <= dropout_prob <= 1.0:
             raise ValueError("dropout_prob is a probability")
         self.scene = scene
@@ -76,6 +89,10 @@ class ForwardSensor:
         self.sd = (distance_sd_m, rel_speed_sd_mps, rel_accel_sd_mps2)
         self.dropout_prob, self.range_m = dropout_prob, range_m
         self._rng = np.random.default_rng(seed)
+        # the jitter has its own generator: the noise of a scenario does not change with it
+        self._jitter_rng = np.random.default_rng([seed, JITTER_STREAM])
+        self.jitter_s, self.jitter_dist = jitter_s, jitter_dist
+        self._jitter: list[float] = []
         self._t_first = scene.t0_s if t_first_s is None else t_first_s
         self._k = 0
         # faults a scenario can inject (harness/scenario.py): a ghost frame replaces the
@@ -87,9 +104,24 @@ class ForwardSensor:
         self.stop_at_s, self.invalid_from_s, self.lost_from_s = stop_at_s, invalid_from_s, lost_from_s
         self._ghost_k = {math.ceil((t - self._t_first) / period_s - 1e-9) for t in self.ghost_at_s}
 
+    def jitter_of_sample_s(self, k: int) -> float:
+        while len(self._jitter) <= k:
+            if self.jitter_s == 0.0:
+                j = 0.0
+            elif self.jitter_dist == "uniform":
+                j = float(self._jitter_rng.uniform(-self.jitter_s, self.jitter_s))
+            else:
+                lim = JITTER_SPAN["normal"] * self.jitter_s
+                j = float(np.clip(self._jitter_rng.normal(0.0, self.jitter_s), -lim, lim))
+            self._jitter.append(j)
+        return self._jitter[k]
+
+    def time_measured_s(self, k: int) -> float:
+        return self._t_first + k * self.period_s + self.jitter_of_sample_s(k)
+
     def time_of_sample_s(self, k: int) -> float:
         """Output time of sample k (no accumulation of rounding errors)."""
-        return self._t_first + k * self.period_s + self.latency_s
+        return self.time_measured_s(k) + self.latency_s
 
     @property
     def next_output_s(self) -> float:
@@ -105,7 +137,7 @@ class ForwardSensor:
         return out
 
     def _sample(self, k: int) -> SensorSample:
-        t_meas = self._t_first + k * self.period_s
+        t_meas = self.time_measured_s(k)
         t_out = t_meas + self.latency_s
         # draw every random number for every sample, so that the noise of sample k does not
         # depend on which earlier samples dropped out or were out of range
@@ -118,7 +150,7 @@ class ForwardSensor:
             t_meas_eff = scene.t_s
         else:
             t_meas_eff = t_meas
-        st = scene.state_at(t_meas_eff)
+        st = scene.state_at(max(t_meas_eff, scene.t0_s))     # a jittered first sample: the start
         gap = st.gap_m
         if k in self._ghost_k and not drop:
             return SensorSample(t_out, t_meas, self.ghost_gap_m, 0.0, 0.0, True,

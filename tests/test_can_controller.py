@@ -346,6 +346,26 @@ def test_timestamps_and_timer_overflow(gw):
     assert (int(fields(gw.isr_lines("ovrit")[0])["git"], 16) & OVRTIM) == 0
 
 
+def test_the_gateways_prescaler_of_10_us(gw):
+    # The gateway's driver sets CANTCON = 19 (firmware/gateway/can.h): 19.6.1
+    # T_clkCANTIM = T_clkIO x 8 x (19 + 1) = 160 cycles = 10 us; CANSTM at RXOK
+    # in those ticks; OVRTIM after 65536 of them, 655.36 ms after ENFG.
+    gw.w(CANTCON, 19)
+    t_write = gw.enable(gie=ENOVRT)
+    t_en = t_write + 11 * BIT
+    gw.mob_rx(0, 0x100, 0x7FF, dlc=1)
+    gw.b.run(seconds=0.0123)
+    gw.b.can_send(0x100, b"\x42")
+    gw.b.run(seconds=0.001)
+    rx = [e for e in frames(gw.b) if e.fields["src"] == "harness"][0]
+    rx_valid = int(rx.fields["t0"]) + (int(rx.fields["bits"]) - 1) * BIT
+    assert gw.mob_state(0)["stm"] == (rx_valid - t_en) // 160
+    gw.b.run_until_uart("gateway", r"^i ovrit", within_s=0.7)
+    pa7 = [e.t_cyc for e in gw.b.events
+           if e.kind == "pin" and e.fields.get("pin") == "A7" and e.t_cyc > t_en]
+    assert pa7 and 0 <= pa7[0] - (t_en + 65536 * 160) <= 40
+
+
 def test_bit_rate_mismatch_is_no_communication(gw):
     # the gateway at 250 kbit/s on a 500 kbit/s bus: far beyond any oscillator
     # tolerance (ISO 11898-1 df <= 1.58 %)

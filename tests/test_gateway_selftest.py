@@ -346,10 +346,12 @@ def test_it_is_aborted_when_the_vehicle_moves_off():
         rims_at(b)
         b.run(RELAYED_S)
         t, d = CommandSender(b), gd.Drive(b)
-        d.drive(gd.following(0.0, 10.0), 5)
+        d.drive(gd.following(2.5, 10.0), 5)             # rolling at 9 km/h: below the trigger's floor
         n = len(selftest_frames(b))
         t.send(gd.SELF_TEST)                            # 3 ms: the MAC, then one state per 1 ms tick
-        d.step(gd.Sample(20.0, 0.0, 40.0, 20.0, 0.0))    # moving off: valid dynamics, forward, 72 km/h
+        # moving off past 10 km/h: 3 m/s, a change the ESC speed's history check
+        # allows (20 m/s^2 x 10 ms + 0.5 m/s; a jump from standstill to 72 km/h it drops)
+        d.step(gd.Sample(3.0, 0.0, 40.0, 3.0, 0.0))
         b.run(P2_SERVER_MAX_S)
         got = [(str(m["STR_Result"]), m["STR_TestSeq"]) for _, m in selftest_frames(b)[n:]]
         assert got == [("RefusedMoving", 1)], got

@@ -301,8 +301,7 @@ def test_a_slow_sensor_at_high_closing_speed_triggers_in_the_band(lib, speed_kmh
 
 def test_the_esc_age_is_extrapolated(lib):
     """An ESC frame 9 ms older than the sensor frame, braking at 8 m/s^2: the
-    state's ego speed is the ESC's minus 8 x 0.009 = 0.072 m/s; the decision's
-    minimum gap shows it against the oracle's on the extrapolated state."""
+    state's ego speed is the ESC's minus 8 x 0.009 = 0.072 m/s."""
     c = Chain(lib)
     v, gap = 25.0, 30.0
     for k in range(6):
@@ -314,7 +313,8 @@ def test_the_esc_age_is_extrapolated(lib):
     offset_floats = (8 + 12) // 4                   # struct gw_cal (3 x u16 + pad) = 8, decision_cal_t = 12
     v_state = state[offset_floats]
     v_esc = v - 0.08 * 5
-    assert abs(v_state - (v_esc - 8.0 * 0.009)) < 2e-4
+    # integer arithmetic (no division on the trigger's path): rounded down to 0.01 m/s
+    assert v_esc - 8.0 * 0.009 - 0.01 - 1e-4 <= v_state <= v_esc - 8.0 * 0.009 + 1e-4
 
 
 def test_a_persistent_inconsistency_is_on_gw_status(lib):
@@ -384,3 +384,39 @@ def test_a_genuine_sequence_still_triggers(lib):
         if c.fired:
             break
     assert len(c.fired) == 1
+
+
+# ---- python -m harness inspect shows it -----------------------------------------------
+
+def test_inspect_shows_the_timing_state_and_a_persistent_inconsistency(lib, tmp_path):
+    """GW_Status frames as the gateway packs them (gw_frames.c) from a 20 ms
+    sensor that also stops being consistent, written to a python-can log;
+    `inspect` reads it and names both, with when they began."""
+    import can
+
+    from harness import inspection
+
+    c = Chain(lib)
+    log = tmp_path / "run.asc"
+    with can.Logger(str(log)) as writer:
+        for k in range(60):
+            t = 20.0 * k
+            # 40 m/s closing: 0.8 m per 20 ms; from frame 40 on the gap stalls
+            gap = 100.0 - 0.8 * min(k, 40)
+            c.esc(t, ESC_DriveDirection=1, ESC_VehicleSpeed=40.0)
+            c.esc(t + 10.0, ESC_DriveDirection=1, ESC_VehicleSpeed=40.0)
+            c.sns(t + 10.4, SNS_ObjValid=1, SNS_ObjDistance=gap, SNS_ObjRelSpeed=-40.0, SNS_ObjQuality=90)
+            c.tick(t + 11)
+            out = ctypes.create_string_buffer(8)
+            c.lib.gw_frames_status(out, 8, c.lib.gw_logic_status(c.logic), c.rx.buf, k)
+            writer(can.Message(timestamp=(t + 11) / 1000, arbitration_id=STATUS.frame_id,
+                               is_extended_id=False, data=out.raw))
+    ins = inspection.inspect_log(inspection.load_dbc(inspection.DEFAULT_DBC), log)
+    text = ins.text()
+    timing = ins.supervision["GW_SensorTiming"]
+    assert "OffCycle" in timing and timing["OffCycle"][0] >= 40
+    # frame 41 is the first that stalls; 41, 42, 43 in a row: reported from 43 on
+    assert ins.supervision["GW_SensorInconsistent"]["Inconsistent"][0] == 60 - 43
+    # (a log's times start at its first frame)
+    assert abs(ins.supervision["GW_SensorInconsistent"]["Inconsistent"][1] - (20.0 * 43) / 1000) < 1e-6
+    assert "GW_SensorTiming: " in text and "GW_SensorInconsistent: Consistent" in text and "Inconsistent " in text

@@ -52,27 +52,54 @@ static float seg_x(const segment_t *g, float s)
 	return g->x0_m + s * (g->v0_mps - s * (g->half_a + s * g->sixth_j));
 }
 
-/* smallest s in [0, lim] with v0 - a s - j/2 s^2 = 0, or -1 */
-static float stop_within(float v0, float a, float j, float lim)
+/* smallest s in [0, lim] with v0 - a s - j/2 s^2 = 0, or -1. The speed
+ * falls monotonically within a piece, so a piece at whose end the ego still
+ * moves has no root in it: that is told with two multiplies instead of the
+ * root's square root and division. inv_j = 1/j, inv_a = 1/a when known
+ * (the calibration's), else 0. */
+static float stop_within(float v0, float a, float j, float lim, float inv_j, float inv_a)
 {
 	float s;
 	if (v0 <= 0.0f)
 		return 0.0f;
+	if (lim < INFINITY && v0 - (a + 0.5f * j * lim) * lim > 0.0f)
+		return -1.0f;
 	if (j > EPS_COEF)
-		s = (-a + sqrtf(a * a + 2.0f * j * v0)) / j;
+		s = (-a + sqrtf(a * a + 2.0f * j * v0)) * (inv_j > 0.0f ? inv_j : 1.0f / j);
 	else if (a > EPS_COEF)
-		s = v0 / a;
+		s = inv_a > 0.0f ? v0 * inv_a : v0 / a;
 	else
 		return -1.0f;
 	return s <= lim ? s : -1.0f;
+}
+
+/* The build-up's slope k = D_max / t_r and its inverse, for the calibration
+ * of the last call: a calibration changes seldom (a command), a decision
+ * comes with every sensor frame, and two float divisions are ~940 cycles
+ * (60 us) on the path to the trigger. */
+static float memo_d_max = -1.0f, memo_t_ramp = -1.0f, memo_k, memo_inv_k, memo_inv_d_max;
+
+static void ramp_slope(const decision_cal_t *cal, float *k, float *inv_k, float *inv_d_max)
+{
+	if (cal->d_max_mps2 != memo_d_max || cal->t_ramp_s != memo_t_ramp) {
+		memo_k = cal->d_max_mps2 / cal->t_ramp_s;
+		memo_inv_k = cal->t_ramp_s / cal->d_max_mps2;
+		memo_inv_d_max = 1.0f / cal->d_max_mps2;
+		memo_d_max = cal->d_max_mps2;
+		memo_t_ramp = cal->t_ramp_s;
+	}
+	*k = memo_k;
+	*inv_k = memo_inv_k;
+	*inv_d_max = memo_inv_d_max;
 }
 
 static int build_ego(const decision_state_t *st, const decision_cal_t *cal, segment_t *seg,
 		float *t_stop)
 {
 	float a0 = st->a0_mps2 < cal->d_max_mps2 ? st->a0_mps2 : cal->d_max_mps2;
-	float k = cal->d_max_mps2 / cal->t_ramp_s;
-	float dur[MAX_SEGMENTS] = { cal->t_dead_s, (cal->d_max_mps2 - a0) / k, 0.0f };
+	float k, inv_k, inv_d_max;
+	ramp_slope(cal, &k, &inv_k, &inv_d_max);
+	float dur[MAX_SEGMENTS] = { cal->t_dead_s, (cal->d_max_mps2 - a0) * inv_k, 0.0f };
 	float acc[MAX_SEGMENTS] = { a0, a0, cal->d_max_mps2 };
 	float jerk[MAX_SEGMENTS] = { 0.0f, k, 0.0f };
 	float t = 0.0f, x = 0.0f, v = st->v_mps;
@@ -93,7 +120,8 @@ static int build_ego(const decision_state_t *st, const decision_cal_t *cal, segm
 		g->a_mps2 = acc[i];
 		g->j_mps3 = jerk[i];
 		seg_coef(g);
-		float s = stop_within(v, acc[i], jerk[i], lim);
+		float s = stop_within(v, acc[i], jerk[i], lim, i == 1 ? inv_k : 0.0f,
+				      i == MAX_SEGMENTS - 1 ? inv_d_max : 0.0f);
 		if (s >= 0.0f) {
 			g->dur_s = s;
 			*t_stop = t + s;

@@ -140,13 +140,13 @@ static uint16_t cantim_read(void)
 static uint32_t tim_raw_now(void)
 {
     uint16_t lo = cantim_read();
-    return can_time_compose(tim_wraps, lo, (CANGIT & _BV(OVRTIM)) != 0u);
+    return can_time_compose_inline(tim_wraps, lo, (CANGIT & _BV(OVRTIM)) != 0u);
 }
 
 /* Interrupts off: a 16-bit stamp taken at most one wrap ago, extended. */
 static uint32_t tim_extend(uint16_t stamp)
 {
-    return tim_base + can_time_extend(tim_raw_now(), stamp);
+    return tim_base + can_time_extend_inline(tim_raw_now(), stamp);
 }
 
 uint32_t can_time_now(void)
@@ -298,12 +298,12 @@ static void mob_copy_to_ring(void)
     for (uint8_t i = 0; i < CAN_MAX_DLC; i++) {
         f->data[i] = CANMSG;            /* INDX auto-increments */
     }
-    f->t_rx = tim_extend((uint16_t)((uint16_t)CANSTMH << 8 | CANSTML));
+    f->t_rx = (uint16_t)((uint16_t)CANSTMH << 8 | CANSTML);    /* extended by can_receive() */
     __asm__ __volatile__("" ::: "memory");     /* the frame before the index */
     rx_head = (uint8_t)(head + 1u);
 }
 
-/* Kept short: per received frame about 200 cycles (< 13 us). */
+/* Kept short: per received frame about 150 cycles (< 10 us). */
 ISR(CANIT_vect)
 {
     uint8_t page = CANPAGE;             /* the main loop may be in the middle of a MOb */
@@ -345,6 +345,12 @@ bool can_receive(struct can_frame *f)
     *f = rx_ring[tail & CAN_RX_RING_MASK];
     __asm__ __volatile__("" ::: "memory");     /* the copy before the slot is freed */
     rx_tail = (uint8_t)(tail + 1u);
+    /* The ISR kept CANSTM's 16 bits (the fewer cycles there, the less the
+     * decision is stretched); the main loop drains the ring every tick, far
+     * within one 655 ms wrap of the stamp. */
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
+        f->t_rx = tim_extend((uint16_t)f->t_rx);
+    }
     return true;
 }
 

@@ -66,7 +66,7 @@ struct can_frame {
     uint8_t flags;                  /* CAN_FRAME_* */
     uint8_t dlc;                    /* DLC field as received, 0..15 */
     uint8_t data[CAN_MAX_DLC];      /* bytes beyond min(dlc, 8) are undefined */
-    uint32_t t_rx;                  /* CANSTM at RXOK, extended: CAN timer ticks (10 us) */
+    uint32_t t_rx;                  /* CANSTM at RXOK, extended by can_receive(): CAN timer ticks (10 us) */
 };
 
 /* One receive filter: a standard data frame whose id matches id under mask

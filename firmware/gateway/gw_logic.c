@@ -13,7 +13,18 @@
 #define SENSOR_TIMEOUT_T        ((int32_t)SENSOR_TIMEOUT_MS * RX_TICKS_PER_MS)
 #define ESC_TIMEOUT_T           ((int32_t)TRIGGER_CHAIN_ESC_VEHICLE_DYNAMICS_TIMEOUT_CYCLES \
                                  * TRIGGER_CHAIN_ESC_VEHICLE_DYNAMICS_CYCLE_TIME_MS * RX_TICKS_PER_MS)
-#define S_PER_TICK              (1.0f / (float)RX_TICKS_PER_S)
+/* The ESC's speed change over its age, in integers (no division on the path
+ * to the trigger): dv [0.01 m/s] = a [0.01 m/s^2] x age [ticks] / 100000,
+ * as ((a x age) >> 8) x 42950 >> 24 (2^32 / 42950 = 100000.0 to 1e-5; byte
+ * shifts only; rounded down, by at most 0.01 m/s). |a| <= 2000 and age <=
+ * the ESC timeout are 16-bit: a 16 x 16 bit multiply. */
+#define AGE_PRE_SHIFT           8
+#define AGE_MUL                 42950L
+#define AGE_POST_SHIFT          24
+_Static_assert(RX_TICKS_PER_S == 100000L, "gw_logic: the ESC age scaling assumes 10 us ticks");
+_Static_assert((2000L * ESC_TIMEOUT_T >> AGE_PRE_SHIFT) * AGE_MUL < INT32_MAX
+               && (2000L * ESC_TIMEOUT_T >> AGE_PRE_SHIFT) <= INT16_MAX && ESC_TIMEOUT_T <= INT16_MAX,
+               "gw_logic: the ESC age overflows");
 
 /* Raw units of the DBC: distance and speeds 0.01, ESC_LongAccel 0.01,
  * SNS_ObjRelAccel 0.1, quality 1. */
@@ -33,11 +44,19 @@ _Static_assert(MIN_SPEED_RAW == 278u || GW_MIN_SPEED_KMH != 10u, "gw_logic: 10 k
 #define GAP_TOL_RAW             ((int32_t)(GW_GAP_TOLERANCE_M * RAW_PER_M + 0.5f))
 #define REL_SPEED_TOL_RAW       ((int32_t)(GW_REL_SPEED_TOLERANCE_MPS * RAW_PER_M + 0.5f))
 #define GAP_SCALE               (2L * RX_TICKS_PER_S)
-#define GAP_STEP_MAX_RAW        5000L   /* 50 m: beyond 140 m/s x any timeout that fits */
+#define GAP_STEP_MAX_RAW        5000L   /* 50 m: beyond 140 m/s x REF_MAX_T */
 #define REL_SPEED_RAW_MAX       14000L  /* SNS_ObjRelSpeed's DBC range, 140 m/s */
-_Static_assert(REL_SPEED_RAW_MAX * SENSOR_TIMEOUT_T / RX_TICKS_PER_S < GAP_STEP_MAX_RAW,
-               "gw_logic: the gap bound is below what the relative speed can do in a timeout");
-_Static_assert(GAP_STEP_MAX_RAW * GAP_SCALE + 2 * REL_SPEED_RAW_MAX * SENSOR_TIMEOUT_T
+/* How old the reference frame may be: frames without an object in between
+ * (a dropped detection) cost nothing, the interval is measured. The mean-speed
+ * prediction is exact for a constant relative acceleration; over 300 ms the
+ * ego's brake build-up (45 m/s^3) moves it by j dt^3 / 12 = 0.1 m. */
+#define REF_MAX_T               ((int32_t)GW_REFERENCE_MAX_MS * RX_TICKS_PER_MS)
+_Static_assert(REF_MAX_T >= SENSOR_TIMEOUT_T, "gw_logic: the reference must reach over a timeout");
+_Static_assert(REL_SPEED_RAW_MAX * REF_MAX_T / RX_TICKS_PER_S < GAP_STEP_MAX_RAW,
+               "gw_logic: the gap bound is below what the relative speed can do meanwhile");
+_Static_assert(REF_MAX_T <= INT16_MAX && 2 * REL_SPEED_RAW_MAX <= INT16_MAX,
+               "gw_logic: the gap consistency's 16-bit operands");
+_Static_assert(GAP_STEP_MAX_RAW * GAP_SCALE + 2 * REL_SPEED_RAW_MAX * REF_MAX_T
                + GAP_TOL_RAW * GAP_SCALE < INT32_MAX, "gw_logic: the gap consistency overflows int32");
 /* One raw step (0.01 m/s) of relative speed per REL_T_PER_STEP ticks at
  * GW_REL_ACCEL_MAX_MPS2. */
@@ -81,14 +100,15 @@ static uint8_t consistent_with_previous(struct gw_logic *l, const struct trigger
     uint8_t res = CONS_NO_REFERENCE;
     int32_t dt = (int32_t)(t - l->prev_t);
 
-    if (l->prev_ok && dt > 0 && dt <= SENSOR_TIMEOUT_T) {
+    if (l->prev_ok && dt > 0 && dt <= REF_MAX_T) {
         int32_t dgap = (int32_t)s->sns_obj_distance - (int32_t)l->prev_gap_raw;
         int32_t dspeed = (int32_t)s->sns_obj_rel_speed - (int32_t)l->prev_rel_speed_raw;
         res = CONS_MISMATCH;
         if (abs32(dgap) <= GAP_STEP_MAX_RAW
             && abs32(dspeed) * REL_T_PER_STEP <= dt + REL_SPEED_TOL_RAW * REL_T_PER_STEP) {
             int32_t rel_sum = (int32_t)s->sns_obj_rel_speed + (int32_t)l->prev_rel_speed_raw;
-            int32_t gap_err = dgap * GAP_SCALE - rel_sum * dt;
+            /* |rel_sum| <= 28000 and dt <= the timeout are 16-bit: one 16 x 16 multiply */
+            int32_t gap_err = dgap * GAP_SCALE - (int32_t)(int16_t)rel_sum * (int16_t)dt;
             if (abs32(gap_err) <= GAP_TOL_RAW * GAP_SCALE) {
                 res = CONS_OK;
             }
@@ -109,14 +129,16 @@ static void build_state(struct gw_logic *l, const struct trigger_chain_sns_objec
 {
     int32_t a_ego_raw = d->esc_long_accel;                      /* < 0 braking */
     int32_t a_obst_raw = a_ego_raw + (int32_t)s->sns_obj_rel_accel * REL_ACCEL_TO_CMPS2;
-    float age_s = (float)(esc_age < 0 ? 0 : esc_age > ESC_TIMEOUT_T ? ESC_TIMEOUT_T : esc_age) * S_PER_TICK;
-    float v = ((float)d->esc_vehicle_speed + (float)a_ego_raw * age_s) * CENTI;
-    float v_obst = v + (float)s->sns_obj_rel_speed * CENTI;     /* rel = obj - ego */
+    int32_t age = esc_age < 0 ? 0 : esc_age > ESC_TIMEOUT_T ? ESC_TIMEOUT_T : esc_age;
+    int32_t prod = (int32_t)(int16_t)a_ego_raw * (int16_t)age;
+    int32_t dv = ((int32_t)(int16_t)(prod >> AGE_PRE_SHIFT) * AGE_MUL) >> AGE_POST_SHIFT;
+    int32_t v_raw = (int32_t)d->esc_vehicle_speed + dv;
+    int32_t v_obst_raw = v_raw + s->sns_obj_rel_speed;          /* rel = obj - ego */
 
-    l->state.v_mps = v > 0.0f ? v : 0.0f;
+    l->state.v_mps = v_raw > 0 ? (float)v_raw * CENTI : 0.0f;
     l->state.a0_mps2 = a_ego_raw < 0 ? (float)(-a_ego_raw) * CENTI : 0.0f;
     l->state.gap_m = (float)s->sns_obj_distance * CENTI;
-    l->state.v_obst_mps = v_obst > 0.0f ? v_obst : 0.0f;
+    l->state.v_obst_mps = v_obst_raw > 0 ? (float)v_obst_raw * CENTI : 0.0f;
     l->state.d_obst_mps2 = a_obst_raw < 0 ? (float)(-a_obst_raw) * CENTI : 0.0f;
 }
 
@@ -159,7 +181,8 @@ bool gw_logic_on_sensor(struct gw_logic *l, const struct rx_check *rx)
     }
     if (s->sns_obj_valid != TRIGGER_CHAIN_SNS_OBJECT_SNS_OBJ_VALID_VALID_CHOICE
         || s->sns_obj_quality < GW_MIN_QUALITY_PCT) {
-        l->run = 0;
+        /* A detection dropped: no evidence either way. The run goes on with
+         * the next object frame, which must be consistent with the last. */
         l->verdict = GW_V_NO_OBJECT;
         no_values(l);
         return false;

@@ -29,14 +29,15 @@
  *   - the ego drives forward (ESC_DriveDirection = Forward: not at standstill,
  *     reversing or unknown) at ESC_VehicleSpeed >= GW_MIN_SPEED_KMH;
  *   - it is consistent with the previous accepted sensor frame that had an
- *     object (at most the DBC's timeout earlier), on the measured time
+ *     object (at most GW_REFERENCE_MAX_MS earlier), on the measured time
  *     between the two (CAN timer stamps, rx_check.h): the gap changed by the
  *     mean relative speed times that interval within GW_GAP_TOLERANCE_M, the
  *     relative speed by at most GW_REL_ACCEL_MAX_MPS2 times the interval plus
  *     GW_REL_SPEED_TOLERANCE_MPS; GW_INCONSISTENT_PERSIST frames in a row
  *     that are not set GW_SensorInconsistent until a consistent one;
  *   - and it is the GW_CONFIRM_FRAMES-th such frame in a row that is
- *     inevitable. With 2 a single ghost frame never triggers; the cost is one
+ *     inevitable (frames without an object in between neither count nor
+ *     break the row). With 2 a single ghost frame never triggers; the cost is one
  *     sensor period (10 ms) of latency after the first inevitable frame.
  *     Frames sooner than half a cycle after the last never get here
  *     (rx_check: TooEarly), so a burst on the bus cannot confirm.
@@ -77,6 +78,7 @@
 #define GW_REL_SPEED_TOLERANCE_MPS  0.5f
 #define GW_REL_ACCEL_MAX_MPS2       20      /* SNS_ObjRelAccel's DBC range */
 #define GW_INCONSISTENT_PERSIST     3u      /* frames in a row -> GW_SensorInconsistent */
+#define GW_REFERENCE_MAX_MS         300u    /* consistency reference: at most this old */
 
 /* TST_Command SetCalibration (code 5) writes the calibration: CMD_Param
  * bits 7:6 the item, bits 5:0 the value.

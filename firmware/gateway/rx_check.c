@@ -38,6 +38,7 @@ struct rx_channel_cfg {
     uint8_t length;             /* DLC of the database [bytes] */
     uint8_t max_delta;          /* E2EMaxDeltaCounter of the database */
     uint16_t cycle_t;           /* GenMsgCycleTime [ticks]; 0: event-driven */
+    uint16_t early_t;           /* RX_EARLY_SHARE_PCT of it: a frame sooner is too early */
     uint16_t timeout_t;         /* TimeoutCycles x cycle [ticks]; 0: no timeout */
     bool confirm;               /* valid only from the second frame in sequence */
     const uint8_t *data_ids;
@@ -51,6 +52,7 @@ struct rx_channel_cfg {
 _Static_assert(SNS_TIMEOUT_T <= UINT16_MAX && ESC_TIMEOUT_T <= UINT16_MAX,
                "rx_check: a timeout beyond 655 ms does not fit the 16-bit timing fields");
 #define HOLD_T                  MS_TO_T(RX_TIMING_HOLD_MS)
+#define EARLY_T(cycle_t)        ((cycle_t) * RX_EARLY_SHARE_PCT / 100u)    /* constant-folded */
 
 /* ESC_VehicleSpeed (0.01 m/s) against its history: one raw step per
  * ESC_T_PER_STEP ticks at RX_ESC_ACCEL_MAX_MPS2. */
@@ -66,6 +68,7 @@ static const struct rx_channel_cfg channel_cfg[RX_CH_COUNT] = {
         .length = TRIGGER_CHAIN_SNS_OBJECT_LENGTH,
         .max_delta = TRIGGER_CHAIN_SNS_OBJECT_E2E_MAX_DELTA_COUNTER,
         .cycle_t = SNS_CYCLE_T,
+        .early_t = EARLY_T(SNS_CYCLE_T),
         .timeout_t = SNS_TIMEOUT_T,
         .confirm = true,
         .data_ids = sensor_data_ids,
@@ -75,6 +78,7 @@ static const struct rx_channel_cfg channel_cfg[RX_CH_COUNT] = {
         .length = TRIGGER_CHAIN_ESC_VEHICLE_DYNAMICS_LENGTH,
         .max_delta = TRIGGER_CHAIN_ESC_VEHICLE_DYNAMICS_E2E_MAX_DELTA_COUNTER,
         .cycle_t = ESC_CYCLE_T,
+        .early_t = EARLY_T(ESC_CYCLE_T),
         .timeout_t = ESC_TIMEOUT_T,
         .confirm = true,
         .data_ids = dynamics_data_ids,
@@ -84,6 +88,7 @@ static const struct rx_channel_cfg channel_cfg[RX_CH_COUNT] = {
         .length = TRIGGER_CHAIN_TST_COMMAND_LENGTH,
         .max_delta = TRIGGER_CHAIN_TST_COMMAND_E2E_MAX_DELTA_COUNTER,
         .cycle_t = 0u,
+        .early_t = 0u,
         .timeout_t = 0u,
         .confirm = false,
         .data_ids = command_data_ids,
@@ -291,7 +296,7 @@ uint8_t rx_check_frame(struct rx_check *s, uint32_t id, uint8_t flags, uint8_t d
     int32_t dt = -1;
     if ((st->flags & RX_CH_FLAG_TIMED) != 0u) {
         dt = (int32_t)(t_rx - st->last_ok_t);
-        if (dt < (int32_t)(cfg->cycle_t * RX_EARLY_SHARE_PCT / 100u)) {
+        if (dt < (int32_t)cfg->early_t) {
             /* Not part of the sequence: dropped, and nothing else changes
              * (the genuine next frame still follows the last accepted). */
             st->early_t = t_rx;

@@ -53,9 +53,10 @@ COMMON_SRCS := $(sort $(wildcard common/*.c))
 # ---- code generated from the CAN database -----------------------------------
 VENV_PY   ?= $(ROOT)/.venv/bin/python
 CANTOOLS  := $(VENV_PY) -m cantools
-# Another database: make DBC=path (its SNS_Object cycle and timeout, ...); the
-# build keeps a copy as $(BUILD)/trigger_chain.dbc, which the harness reads
-# (the scenarios' default sensor period).
+# Another database: make DBC=path (its SNS_Object cycle and timeout, ...), best
+# into a BUILD of its own. The build copies it to $(BUILD)/trigger_chain.dbc and
+# generates from the copy (the generated names follow the file's name), and the
+# harness reads the copy (the scenarios' default sensor period).
 DBC       ?= $(ROOT)/dbc/trigger_chain.dbc
 override DBC := $(abspath $(DBC))
 BUILD_DBC := $(BUILD)/trigger_chain.dbc
@@ -65,15 +66,19 @@ GEN_C     := $(GEN_DIR)/trigger_chain.c
 GEN_H     := $(GEN_DIR)/trigger_chain.h
 GEN_E2E_H := $(GEN_DIR)/trigger_chain_e2e.h
 
-$(GEN_C) $(GEN_H) &: $(DBC) Makefile
+$(BUILD_DBC): $(DBC)
+	@mkdir -p $(@D)
+	@cmp -s $< $@ || cp $< $@
+
+$(GEN_C) $(GEN_H) &: $(BUILD_DBC) Makefile
 	@mkdir -p $(GEN_DIR)
 	@echo "  GEN   trigger_chain.c/.h (cantools generate_c_source)"
-	@$(CANTOOLS) generate_c_source --no-floating-point-numbers -o $(GEN_DIR) $(DBC) >/dev/null
+	@$(CANTOOLS) generate_c_source --no-floating-point-numbers -o $(GEN_DIR) $(BUILD_DBC) >/dev/null
 
-$(GEN_E2E_H): $(DBC) $(GEN_E2E) Makefile
+$(GEN_E2E_H): $(BUILD_DBC) $(GEN_E2E) Makefile
 	@mkdir -p $(GEN_DIR)
 	@echo "  GEN   trigger_chain_e2e.h (dbc/gen_e2e.py)"
-	@$(VENV_PY) $(GEN_E2E) $(DBC) -o $(GEN_DIR) >/dev/null
+	@$(VENV_PY) $(GEN_E2E) $(BUILD_DBC) -o $(GEN_DIR) >/dev/null
 
 # The gateway links the generated pack/unpack code; its own objects need the
 # generated headers first.
@@ -201,10 +206,6 @@ gen: $(GEN_C) $(GEN_H) $(GEN_E2E_H) $(BUILD_DBC)
 gateway-host: $(HOST_LIB)
 
 host: gateway-host
-
-$(BUILD_DBC): $(DBC)
-	@mkdir -p $(@D)
-	@cp $< $@
 
 all: $(ELFS) $(HEXS) $(BUILD_ID_FILE) $(BUILD_DBC)
 	$(print_size)

@@ -195,7 +195,7 @@ class SensorFrame:
 class Window:
     t_start_s: float | None   # first frame whose minimum gap is <= +BAND_M: no trigger before
     t_end_s: float | None     # first frame whose minimum gap is <= -BAND_M
-    t_latest_s: float | None  # the CONFIRM_FRAMES-th frame with an object from t_end on: the trigger by then
+    t_latest_s: float | None  # CONFIRM_FRAMES object frames in a row at <= -BAND_M: the trigger by then
 
 
 def frame_min_gap(f: SensorFrame, cal: Calibration = Calibration()) -> float:
@@ -219,20 +219,26 @@ def trigger_window(frames: list[SensorFrame], cal: Calibration = Calibration(),
                    band_m: float = BAND_M, confirm: int = CONFIRM_FRAMES) -> Window:
     """Issue 12's window over the frames the sensor actually sent: from the
     first frame at which the minimum gap is <= +band_m to the first at which it
-    is <= -band_m; the trigger is due by the confirm-th frame with an object
-    from there on (frames without one, the dropped detections, in between)."""
+    is <= -band_m; the trigger is due by the first frame that completes confirm
+    frames with an object in a row (frames without one, the dropped
+    detections, in between) that are all at <= -band_m: with noisy frames the
+    minimum gap need not fall monotonically, and a frame in the band or
+    outside it may break the gateway's row."""
     t_start = t_end = t_latest = None
-    seen = 0
+    row = 0
     for f in sorted(frames, key=lambda f: f.t_s):
-        if t_end is None:
-            g = frame_min_gap(f, cal)
-            if t_start is None and g <= band_m:
-                t_start = f.t_s
-            if g <= -band_m:
+        if not f.has_object:
+            continue
+        g = frame_min_gap(f, cal)
+        if t_start is None and g <= band_m:
+            t_start = f.t_s
+        if g <= -band_m:
+            if t_end is None:
                 t_end = f.t_s
-        if t_end is not None and f.has_object:
-            seen += 1
-            if seen == confirm:
+            row += 1
+            if row == confirm:
                 t_latest = f.t_s
                 break
+        else:
+            row = 0
     return Window(t_start, t_end, t_latest)

@@ -5,8 +5,9 @@ A sample is taken every ``period_s``; sample k describes the scene at
 ``t_measured_s = t_first_s + k*period_s + j_k`` and is output ``latency_s`` later (``t_s``).
 ``j_k`` is the cycle's jitter (a radar's cycle varies with its load): 0 by default,
 else drawn per sample from its own seeded generator, uniform in ``[-jitter_s, jitter_s]``
-or normal with standard deviation ``jitter_s`` (cut at 3 sigma); the sample times stay
-in order (``jitter_s`` below half the period, resp. a sixth of it).
+or normal with standard deviation ``jitter_s`` (cut at 3 sigma; the first sample's is
+taken positive, never before the scene); the sample times stay in order (``jitter_s``
+below half the period, resp. a sixth of it).
 Distance, relative speed and relative acceleration get independent Gaussian noise from
 a seeded generator; each sample is dropped (``valid=False``) with probability
 ``dropout_prob``; a target beyond ``range_m`` (or no target at all) is not valid.
@@ -113,7 +114,8 @@ class ForwardSensor:
             else:
                 lim = JITTER_SPAN["normal"] * self.jitter_s
                 j = float(np.clip(self._jitter_rng.normal(0.0, self.jitter_s), -lim, lim))
-            self._jitter.append(j)
+            # the first sample is never before the scene starts
+            self._jitter.append(abs(j) if not self._jitter else j)
         return self._jitter[k]
 
     def time_measured_s(self, k: int) -> float:
@@ -150,7 +152,7 @@ class ForwardSensor:
             t_meas_eff = scene.t_s
         else:
             t_meas_eff = t_meas
-        st = scene.state_at(max(t_meas_eff, scene.t0_s))     # a jittered first sample: the start
+        st = scene.state_at(t_meas_eff)
         gap = st.gap_m
         if k in self._ghost_k and not drop:
             return SensorSample(t_out, t_meas, self.ghost_gap_m, 0.0, 0.0, True,

@@ -6,8 +6,9 @@ timeout, jitter up to 20 % of it, dropout up to 30 %, distance noise up to
 0.1 m, CAN background load 0-80 % — and each is judged against the oracle's
 window over the frames as they were on the bus (harness/oracle.py
 trigger_window): no trigger before the first frame whose minimum gap is
-<= +0.3 m, nor without one; one by the second frame with an object from the
-first at <= -0.3 m, plus the processing budget.
+<= +0.3 m, nor without one; one by the second of two frames with an object
+in a row (dropped detections in between) at <= -0.3 m, plus the processing
+budget.
 
 The suite runs a fixed small sample (TRIGGER_CHAIN_TIMING_EXAMPLES, default
 6, for the 5-minute budget); the campaign of 1000+ is
@@ -50,8 +51,9 @@ def test_the_trigger_lies_in_the_oracle_window(ex):
 
 
 def test_the_window_counts_dropped_detections():
-    """The window's end is due by the second frame with an object from the
-    first at <= -0.3 m: a dropped detection in between moves it one frame on."""
+    """The trigger is due by the second of two object frames in a row at
+    <= -0.3 m: a dropped detection in between moves it one frame on, a frame
+    back in the band starts the row again."""
     f = [oracle.SensorFrame(0.00, True, 20.0, 0.0, 40.0, -20.0, 0.0),
          oracle.SensorFrame(0.01, True, 20.0, 0.0, 20.0, -20.0, 0.0),       # min gap about -5 m
          oracle.SensorFrame(0.02, False),
@@ -60,3 +62,6 @@ def test_the_window_counts_dropped_detections():
     assert (w.t_start_s, w.t_end_s, w.t_latest_s) == (0.01, 0.01, 0.03)
     assert oracle.frame_min_gap(f[0]) > 0.3 and oracle.frame_min_gap(f[1]) < -0.3
     assert oracle.trigger_window(f[:1]) == oracle.Window(None, None, None)
+    noisy = f[:2] + [oracle.SensorFrame(0.02, True, 20.0, 0.0, 40.0, -20.0, 0.0)] + f[3:] + \
+        [oracle.SensorFrame(0.04, True, 20.0, 0.0, 19.2, -20.0, 0.0)]
+    assert oracle.trigger_window(noisy) == oracle.Window(0.01, 0.01, 0.04)

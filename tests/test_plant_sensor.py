@@ -122,3 +122,32 @@ def test_injected_faults():
     assert max(s.t_s for s in out) < 2.5
     lost = noiseless(sc, period_s=0.1, latency_s=0.0, lost_from_s=1.0).poll(3.0)
     assert all(s.valid == (s.t_measured_s < 1.0 - 1e-9) for s in lost)
+
+
+def test_jitter_is_seeded_bounded_ordered_and_leaves_the_noise_alone():
+    from plant.sensor import ForwardSensor
+    from plant.vehicle import Scene, Vehicle
+
+    def sensor(**kw):
+        scene = Scene(Vehicle(50.0), Vehicle.obstacle(0.0), 100.0)
+        scene.advance_to(2.0)
+        return ForwardSensor(scene, period_s=0.02, latency_s=0.0, seed=4, t_first_s=0.0, **kw)
+
+    plain = sensor().poll(1.9)
+    for dist, j in (("uniform", 0.004), ("normal", 0.002)):
+        a, b = sensor(jitter_s=j, jitter_dist=dist).poll(1.9), sensor(jitter_s=j, jitter_dist=dist).poll(1.9)
+        assert [s.t_s for s in a] == [s.t_s for s in b]                     # seeded
+        off = [s.t_s - k * 0.02 for k, s in enumerate(a)]
+        span = j * (1 if dist == "uniform" else 3)
+        assert off[0] >= 0 and all(abs(o) <= span + 1e-12 for o in off)
+        assert max(abs(o) for o in off) > 0.5 * span                       # it does jitter
+        assert all(x.t_s < y.t_s for x, y in zip(a, a[1:]))
+        if dist == "uniform":                                               # about uniform: sd = j / sqrt(3)
+            assert abs(np.std(off) - j / np.sqrt(3)) < 0.2 * j
+        # the noise draws are the scenario's without jitter; the values differ only
+        # by where the scene was measured
+        assert all(abs(x.distance_m - y.distance_m) < 14 * span + 1e-9 for x, y in zip(a, plain))
+    with pytest.raises(ValueError):
+        sensor(jitter_s=0.011)
+    with pytest.raises(ValueError):
+        sensor(jitter_s=0.001, jitter_dist="triangular")

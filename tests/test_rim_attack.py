@@ -1,5 +1,7 @@
 """Attacks over the air on the bench (hypothesis): after a genuine trigger, the
-rims are reset (their valves close); then no sequence of forged, replayed,
+rims are disarmed (an authentic disarm, built here with the bench key as the
+workshop's tool would: it clears their valve latch) and reset (their valves
+close); then no sequence of forged, replayed,
 truncated, bit-flipped or misaddressed frames, interleaved with resets and
 power cuts of the rims (also in the middle of their EEPROM counter updates),
 opens a valve again.
@@ -23,6 +25,10 @@ TX_SHORT, RIM_SHORT_BASE, BROADCAST = 0x0001, 0x0010, 0xFFFF
 TRIGGER = bytes([0x01, 0x07, 0x0F, 0x30])        # type, event, all wheels, 3 copies / copy 0
 EUI_TX = bytes([0x00, 0x01, 0x4B, 0x43, 0x54, 0x00, 0x00, 0x02])
 BOOT_S = 0.5
+DISARM = bytes([0x02, 0x0F])                    # type, all wheels (docs/radio_protocol.md 2)
+BENCH_KEY = b"bench-vehicle-01"
+COUNTER_OFF = 10                                 # frame counter, u32 LE, after the security control
+DISARM_S = 0.01           # latch erase: 2 x 1.8 ms (valve.h)
 RIM_BOOT_S = 0.1          # a reset rim is listening again well before this (its floor reservation ~27 ms)
 
 
@@ -58,7 +64,11 @@ def test_no_attack_opens_a_valve(seq):
         genuine = [bytes.fromhex(str(e.fields["psdu"])) for e in b.air_frames()
                    if e.fields["src"] == "transmitter"]
         assert genuine
+        top = max(int.from_bytes(f[COUNTER_OFF:COUNTER_OFF + 4], "little") for f in genuine)
+        b.air_send(forged(top + 1, BENCH_KEY, payload=DISARM), CHANNEL)
+        b.run(DISARM_S)
         for r in paths.RIMS:
+            assert any(l == "disarm" for _, l in b.uart_lines(r)), r
             b.reset(r)
         t_closed = b.t_cyc
         b.run(RIM_BOOT_S)

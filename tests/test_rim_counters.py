@@ -35,6 +35,8 @@ IDLE_GW = paths.test_image("busy_at90can128")
 
 BOOT_S = 0.6                  # counter reservation written
 SETTLE_S = 0.005              # an injected frame is judged (~0.5 ms) long before this
+NOTICE_S = 0.03               # slot ~4 ms + 4 attempts x (status 1.66 + ACK wait 0.86 + backoff)
+REASON_REJECT = 2
 REPLY_S = 0.006               # poll 1.0 ms on air + check and seal ~1 ms + status 1.66 ms
 STATUS_TYPE = 0x10
 POLL_FL = bytes([0x20, 0x00])                # poll: type, wheel FL
@@ -124,8 +126,18 @@ def test_each_bad_frame_raises_exactly_its_counter(bench, case):
     b = bench
     before = counters(polled_status(b))
     n_uart = len(b.uart_lines(RIM))
+    since = b.t_cyc
     b.air_send(build(b), CHANNEL)
     b.run(SETTLE_S)
+    if case == "old_counter":
+        # a stale trigger for this wheel is answered in its confirmation slot with a
+        # REJECT notice carrying the floor (issue 13: the transmitter resynchronises);
+        # with nobody to ACK it, its retries end within NOTICE_S
+        b.run(NOTICE_S)
+        notices = [decode_status(bytes.fromhex(str(e.fields["psdu"]))) for e in b.air_frames()
+                   if e.fields["src"] == RIM and int(e.fields["t0"]) > since]
+        assert notices and all(n["reason"] == REASON_REJECT and n["floor"] >= GENUINE_CTR + 1
+                               for n in notices), notices
     after = polled_status(b)
     delta = {k: after[k] - before[k] for k in COUNTERS}
     assert delta == {k: int(k == counter) for k in COUNTERS}, (case, delta)

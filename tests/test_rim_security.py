@@ -3,9 +3,11 @@ forged, replayed, truncated and misaddressed frames and power cuts at every
 EEPROM byte, is tests/test_rim_logic.py).
 
 Here: the real images; after a trigger, rims that are reset or lose power come
-back with a replay floor at least as high as before, never open the valve at
-boot, and a second, fresh trigger still opens them (the transmitter follows
-the floors from the rims' boot status frames).
+back with a replay floor at least as high as before, drive the valve they had
+opened again from its EEPROM latch (issue 13: open until a disarm), and a
+second, fresh trigger is still accepted and confirmed (the transmitter follows
+the floors from the rims' boot status frames). A rim that never accepted a
+trigger never opens at boot (tests/test_rim_reboot.py, test_rim_attack.py).
 """
 from __future__ import annotations
 
@@ -37,14 +39,13 @@ def test_reset_and_power_cut_keep_the_floor_and_the_valve_shut():
         b.run(0.6)
         for r in ("rim_fl", "rim_fr"):
             last_edge = b.pin_edges(r, "B5")[-1]
-            assert last_edge[1] in (0, "z"), (r, last_edge)     # closed after the reset
+            assert last_edge[1] == 1, (r, last_edge)            # open again after the reset
+            assert any(l == "valve latched event=1: driven again" for _, l in b.uart_lines(r)), r
             assert floors(b, r)[-1] >= before[r], (r, floors(b, r), before[r])
         b.uart_send("gateway", b"trigger\n")
         b.run(0.3)
         report = [l for _, l in b.uart_lines("gateway") if l.startswith("report")][-1]
         assert "state=4" in report and "confirmed=0x0f" in report, report
-        # The bench reports no PB5 pin events after a reset/power cut (the pin goes
-        # to 'z' and stays there in the trace), so the reset rims' valve opening is
-        # read from their own line, printed right after the valve edge.
+        # the latched rims confirm the fresh event too (their valve was open already)
         for r in ("rim_fl", "rim_fr"):
-            assert any(l.startswith("fire event=2 ") for _, l in b.uart_lines(r)), r
+            assert b.pin_edges(r, "B5")[-1][1] == 1, r

@@ -152,6 +152,23 @@ bool radio_poll_decode(const uint8_t *p, uint8_t len, uint8_t *wheel)
     return true;
 }
 
+uint8_t radio_disarm_encode(uint8_t *p, uint8_t wheel_mask)
+{
+    p[0] = RADIO_PT_DISARM;
+    p[1] = wheel_mask;
+    return RADIO_DISARM_BYTES;
+}
+
+bool radio_disarm_decode(const uint8_t *p, uint8_t len, uint8_t *wheel_mask)
+{
+    if (len != RADIO_DISARM_BYTES || p[0] != RADIO_PT_DISARM
+        || (p[1] & (uint8_t)~RADIO_ALL_WHEELS_MASK)) {
+        return false;
+    }
+    *wheel_mask = p[1];
+    return true;
+}
+
 static void put16(uint8_t *p, uint16_t v)
 {
     p[0] = (uint8_t)v;

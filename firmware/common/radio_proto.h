@@ -38,6 +38,25 @@
 #define RADIO_PT_TRIGGER        0x01u
 #define RADIO_PT_RIM_STATUS     0x10u
 #define RADIO_PT_POLL           0x20u
+#define RADIO_PT_DISARM         0x02u
+#define RADIO_PT_SYNC           0x21u
+
+/* Sync: type only, broadcast, no ACK. Sent after the transmitter's counter
+ * jumped past a rebooted rim's floor: every other rim sees the new counter
+ * at once (beyond its ceiling it moves the ceiling, ~32 ms), so a trigger
+ * that follows is not refused by them (docs/radio_protocol.md 4). */
+#define RADIO_SYNC_BYTES        1u
+
+/* Disarm: type, wheel mask. An authentic disarm for its wheel closes the
+ * valve and clears its EEPROM latch (valve.h); the workshop's step after a
+ * trigger, never sent by the chain on its own. */
+#define RADIO_DISARM_BYTES      2u
+
+/* The rims' replay floor reservation (rim_logic.h): a rim's persisted
+ * ceiling is never more than this above the highest counter the
+ * transmitter had used when the rim last reserved; the transmitter relies on
+ * it to resynchronise with a rim that rebooted (docs/radio_protocol.md 4). */
+#define RADIO_RX_RESERVE_BLOCK  4096ul
 
 /* Trigger: type, event id, wheel mask (bit w = wheel w), copy byte
  * (high nibble: copies in the burst, low nibble: this copy's index;
@@ -158,6 +177,8 @@ uint8_t radio_trigger_encode(uint8_t *p, const struct radio_trigger *t);
 bool radio_trigger_decode(const uint8_t *p, uint8_t len, struct radio_trigger *t);
 uint8_t radio_poll_encode(uint8_t *p, uint8_t wheel);
 bool radio_poll_decode(const uint8_t *p, uint8_t len, uint8_t *wheel);
+uint8_t radio_disarm_encode(uint8_t *p, uint8_t wheel_mask);
+bool radio_disarm_decode(const uint8_t *p, uint8_t len, uint8_t *wheel_mask);
 uint8_t radio_status_encode(uint8_t *p, const struct radio_status *s);
 bool radio_status_decode(const uint8_t *p, uint8_t len, struct radio_status *s);
 

@@ -166,6 +166,11 @@ uint8_t tl_send_prepare(struct trigger_link *l, uint8_t event, uint8_t wheel_mas
     return send_event_cmd(l, TL_CMD_PREPARE, event, wheel_mask);
 }
 
+uint8_t tl_send_close(struct trigger_link *l, uint8_t event)
+{
+    return send_event_cmd(l, TL_CMD_CLOSE, event, TL_WHEEL_MASK_ALL);
+}
+
 /* One read: request header, then zeros while the response comes back. */
 static bool tl_read(struct trigger_link *l, uint8_t cmd, uint8_t rsp, uint8_t resp_frame,
                     uint8_t *resp_buf, uint8_t *plen)

@@ -15,6 +15,9 @@
  *                        the confirming one): the transmitter seals the burst
  *                        ahead and keeps the air free; nothing is sent.
  *   TL_CMD_TRIGGER   'T'  payload: event id, wheel mask (bit w = wheel w)
+ *   TL_CMD_CLOSE     'C'  payload: event id, wheel mask. The decision window of that
+ *                        event has closed: the transmitter stops
+ *                        delivering to rims that have not confirmed.
  *   TL_CMD_READ_DLV  'R'  no payload; read the delivery report
  *   TL_CMD_READ_RIMS 'S'  no payload; read the rims' relayed status
  *
@@ -44,6 +47,7 @@
 #define TL_CMD_PREPARE          0x50u   /* 'P' */
 #define TL_CMD_READ_DLV         0x52u   /* 'R' */
 #define TL_CMD_READ_RIMS        0x53u   /* 'S' */
+#define TL_CMD_CLOSE            0x43u   /* 'C' */
 #define TL_RSP_DLV              0x72u   /* 'r' */
 #define TL_RSP_RIMS             0x73u   /* 's' */
 
@@ -53,6 +57,7 @@
 #define TL_MAX_FRAME            (TL_OVERHEAD_BYTES + TL_MAX_PAYLOAD)
 #define TL_TRIGGER_PAYLOAD      2u
 #define TL_TRIGGER_FRAME        (TL_OVERHEAD_BYTES + TL_TRIGGER_PAYLOAD)
+#define TL_CLOSE_PAYLOAD        TL_TRIGGER_PAYLOAD      /* event id, wheel mask (unused) */
 #define TL_READ_HEADER_BYTES    TL_RESP_MISO_OFFSET
 #define TL_RESP_MISO_OFFSET     3u      /* MISO index of the response's START */
 #define TL_WHEELS               4u
@@ -141,6 +146,7 @@ void tl_init(struct trigger_link *l, tl_xfer_fn xfer);
 /* Send a TRIGGER; returns the SEQ used (compare with tl_delivery.cmd_seq). */
 uint8_t tl_send_trigger(struct trigger_link *l, uint8_t event, uint8_t wheel_mask);
 uint8_t tl_send_prepare(struct trigger_link *l, uint8_t event, uint8_t wheel_mask);
+uint8_t tl_send_close(struct trigger_link *l, uint8_t event);
 
 /* One read transaction each; false if the response frame failed its check. */
 bool tl_read_delivery(struct trigger_link *l, struct tl_delivery *out);

@@ -5,8 +5,10 @@
 
 #include <avr/interrupt.h>
 #include <avr/io.h>
+#include <util/atomic.h>
 
 #include "board.h"
+#include "eeprom_counter.h"
 #include "valve.h"
 
 #define PWM_TOP             ((uint16_t)(F_CPU / VALVE_HOLD_PWM_HZ - 1u))    /* prescaler 1 */
@@ -77,6 +79,95 @@ void valve_poll(uint32_t now_ms)
         TCCR1B = _BV(WGM13) | _BV(WGM12) | _BV(CS10);
         state = VALVE_HOLD;
     }
+}
+
+void valve_close(void)
+{
+    TCCR1B = 0;
+    TCCR1A = 0;
+    TIMSK1 = 0;
+    RIM_VALVE_PORT &= (uint8_t)~_BV(RIM_VALVE_BIT);
+    state = VALVE_CLOSED;
+    pull_in_armed = false;
+}
+
+/* ---- the EEPROM latch (valve.h) ----------------------------------------- */
+
+#define EEPM_WRITE_ONLY     _BV(EEPM1)
+#define EEPM_ERASE_ONLY     _BV(EEPM0)
+
+enum latch_step {
+    LATCH_IDLE = 0,
+    LATCH_WRITE_FLAG,       /* 0x060 <- 0x00 */
+    LATCH_WRITE_EVENT,      /* 0x061 <- event */
+    LATCH_ERASE_EVENT,      /* 0x061 <- 0xFF, then ... */
+    LATCH_ERASE_FLAG,       /* 0x060 <- 0xFF */
+};
+
+static uint8_t latch_step;
+static uint8_t latch_event;
+
+static void ee_start(uint16_t addr, uint8_t value, uint8_t mode)
+{
+    EEAR = addr;
+    EEDR = value;
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
+        /* EEMPE then EEPE within four cycles */
+        EECR = (uint8_t)((EECR & (uint8_t)~(_BV(EEPM1) | _BV(EEPM0))) | mode | _BV(EEMPE));
+        EECR |= _BV(EEPE);
+    }
+}
+
+bool valve_latch_load(uint8_t *event)
+{
+    uint8_t flag = ee_port_read(VALVE_LATCH_EE_ADDR);      /* waits for a write in flight */
+    *event = ee_port_read(VALVE_EVENT_EE_ADDR);
+    return flag != VALVE_LATCH_ERASED;
+}
+
+void valve_latch_set(uint8_t event)
+{
+    if (latch_step == LATCH_WRITE_FLAG || latch_step == LATCH_WRITE_EVENT) {
+        return;                 /* the first accepted event is the record */
+    }
+    latch_event = event;
+    latch_step = LATCH_WRITE_FLAG;
+    (void)valve_latch_poll();
+}
+
+void valve_latch_clear(void)
+{
+    latch_step = LATCH_ERASE_EVENT;
+    (void)valve_latch_poll();
+}
+
+bool valve_latch_poll(void)
+{
+    if (latch_step == LATCH_IDLE) {
+        return false;
+    }
+    if (ee_port_busy()) {
+        return true;
+    }
+    switch (latch_step) {
+    case LATCH_WRITE_FLAG:
+        ee_start(VALVE_LATCH_EE_ADDR, VALVE_LATCH_SET, EEPM_WRITE_ONLY);
+        latch_step = LATCH_WRITE_EVENT;
+        break;
+    case LATCH_WRITE_EVENT:
+        ee_start(VALVE_EVENT_EE_ADDR, latch_event, EEPM_WRITE_ONLY);
+        latch_step = LATCH_IDLE;
+        break;
+    case LATCH_ERASE_EVENT:
+        ee_start(VALVE_EVENT_EE_ADDR, VALVE_LATCH_ERASED, EEPM_ERASE_ONLY);
+        latch_step = LATCH_ERASE_FLAG;
+        break;
+    default:
+        ee_start(VALVE_LATCH_EE_ADDR, VALVE_LATCH_ERASED, EEPM_ERASE_ONLY);
+        latch_step = LATCH_IDLE;
+        break;
+    }
+    return true;
 }
 
 enum valve_state valve_state(void)

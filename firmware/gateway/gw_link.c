@@ -42,6 +42,7 @@ static uint16_t dlv_spi_units;      /* decision -> TRIGGER CS high, Timer1 units
 static uint32_t dlv_start_ms;
 static uint32_t dlv_next_ms;
 static bool dlv_seen;               /* a report of this trigger was read */
+static bool window_open;            /* CLOSE not sent yet for dlv_event */
 static struct tl_delivery dlv_last;
 
 static bool ack_pending;
@@ -133,6 +134,7 @@ void gw_link_trigger(uint8_t event)
     dlv_event = event;
     send_trigger();
     dlv_active = true;
+    window_open = true;
     dlv_resends = 0;
     dlv_seen = false;
     dlv_last = (struct tl_delivery){ 0 };
@@ -210,6 +212,10 @@ void gw_link_tick(uint32_t now_ms)
     if (tick_reached(now_ms, next_check_ms)) {
         next_check_ms += GW_LINK_CHECK_PERIOD_MS;
         link_check();
+    }
+    if (window_open && tick_reached(now_ms, dlv_start_ms + GW_DECISION_WINDOW_MS)) {
+        window_open = false;
+        (void)tl_send_close(&link, dlv_event);  /* the transmitter stops retrying */
     }
     if (dlv_active && tick_reached(now_ms, dlv_next_ms)) {
         dlv_next_ms = now_ms + GW_DLV_POLL_MS;

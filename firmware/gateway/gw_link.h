@@ -30,6 +30,13 @@
 #define GW_RIMS_POLL_MS             100u
 #define GW_DLV_TIMEOUT_MS           300u
 #define GW_TRIGGER_RESENDS          3u
+/* The transmitter keeps delivering to rims that have not confirmed until
+ * the gateway closes the trigger's decision window (TL_CMD_CLOSE): the
+ * trigger is decided when the collision is inevitable, and the tyre must
+ * have begun to deflate before the impact; half a second covers the time
+ * to collision at which the criterion fires at urban speeds (the brake's
+ * t_dead + t_ramp = 0.25 s with the defaults, gw_cal.h) with margin. */
+#define GW_DECISION_WINDOW_MS       500u
 #define GW_TX_BURST_COPIES          3u      /* transmitter's broadcast copies (radio_protocol.md 3) */
 
 /* One GW_TriggerAck's content. */

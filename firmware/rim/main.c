@@ -69,7 +69,9 @@ static uint32_t own_next;
 static uint8_t mac_seq;
 static bool fired;
 static uint8_t fired_event;
+static bool latched;                /* the EEPROM latch holds an accepted trigger (valve.h) */
 static bool confirm_pending;
+static uint8_t confirm_reason;      /* CONFIRM, or REJECT for a stale copy of a burst */
 static uint32_t confirm_at_ms;
 static uint8_t reply_reason = RADIO_STATUS_BOOT;  /* of the next poll reply */
 static uint32_t last_stale_reply_ms;
@@ -172,7 +174,7 @@ static bool send_status(uint8_t reason, bool poll_reply)
     return true;
 }
 
-static void schedule_confirm(const struct radio_trigger *t)
+static void schedule_confirm(const struct radio_trigger *t, uint8_t reason)
 {
     uint32_t delay_ms = CONFIRM_GUARD_MS;
     if (t->copies) {
@@ -181,8 +183,24 @@ static void schedule_confirm(const struct radio_trigger *t)
     }
     if (!confirm_pending) {
         confirm_pending = true;
+        confirm_reason = reason;
         confirm_at_ms = tick_now_ms() + delay_ms;
+    } else if (reason == RADIO_STATUS_CONFIRM) {
+        confirm_reason = reason;    /* a fresh copy after a stale one: confirm */
     }
+}
+
+/* At most one stale-frame answer per STALE_REPLY_GAP_MS (a replayed frame is
+ * authentic, and must not keep a rim on air). */
+static bool stale_reply_allowed(void)
+{
+    uint32_t now = tick_now_ms();
+    if (stale_replied && !tick_reached(now, last_stale_reply_ms + STALE_REPLY_GAP_MS)) {
+        return false;
+    }
+    stale_replied = true;
+    last_stale_reply_ms = now;
+    return true;
 }
 
 static void on_frame(const uint8_t *psdu, uint8_t len, bool crc_ok)
@@ -198,18 +216,19 @@ static void on_frame(const uint8_t *psdu, uint8_t len, bool crc_ok)
         return;
     }
     if (a == RIM_POLLED_STALE) {
-        uint32_t now = tick_now_ms();
-        if ((!stale_replied || tick_reached(now, last_stale_reply_ms + STALE_REPLY_GAP_MS))
-            && send_status(RADIO_STATUS_REJECT, true)) {
-            stale_replied = true;
-            last_stale_reply_ms = now;
+        if (stale_reply_allowed()) {
+            (void)send_status(RADIO_STATUS_REJECT, true);
         }
     }
     if (a == RIM_FIRE) {
         bool first = valve_open();  /* the valve edge: before anything else */
+        if (!latched) {
+            valve_latch_set(t.event);   /* kept open across a power cut from here on */
+            latched = true;
+        }
         fired = true;
         fired_event = t.event;      /* confirm the latest event, valve already open or not */
-        schedule_confirm(&t);
+        schedule_confirm(&t, RADIO_STATUS_CONFIRM);
         if (first) {
             uart_puts("fire event=");
             uart_put_u32(t.event);
@@ -223,11 +242,31 @@ static void on_frame(const uint8_t *psdu, uint8_t len, bool crc_ok)
         }
         return;
     }
+    if (a == RIM_DISARM) {
+        valve_close();
+        valve_latch_clear();
+        latched = false;
+        fired = false;
+        uart_puts("disarm\n");
+        return;
+    }
     if (v == RV_OK || v == RV_OVERHEARD) {
         return;                     /* authentic for other wheels; sibling traffic */
     }
     if (a == RIM_REJECTED_STALE) {
         reply_reason = RADIO_STATUS_REJECT;     /* the next poll reply says so */
+        /* A stale trigger for this wheel (this rim rebooted, its floor is
+         * ahead of the transmitter): say so now, with the floor, so the
+         * transmitter's next attempt passes it. A unicast at once (the
+         * transmitter listens for the confirmation), a burst copy in this
+         * wheel's confirmation slot. */
+        if ((t.wheel_mask & (1u << wheel)) && stale_reply_allowed()) {
+            if (t.copies == RADIO_COPY_UNICAST) {
+                (void)send_status(RADIO_STATUS_REJECT, false);
+            } else {
+                schedule_confirm(&t, RADIO_STATUS_REJECT);
+            }
+        }
     }
     if (reject_lines < REJECT_LINES_PER_REPORT) {
         reject_lines++;
@@ -267,6 +306,17 @@ static void config_load(void)
 {
     cfg_ok = vcfg_load(&cfg);
     valve_init(cfg_ok && cfg.valve_kind == VCFG_VALVE_BURST_DISC);
+    uint8_t ev;
+    if (valve_latch_load(&ev)) {
+        /* An authentic trigger was accepted before this reset: open again. */
+        (void)valve_open();
+        latched = true;
+        fired = true;
+        fired_event = ev;
+        uart_puts("valve latched event=");
+        uart_put_u32(ev);
+        uart_puts(": driven again\n");
+    }
     if (!cfg_ok) {
         uart_puts("cfg invalid: radio off\n");
         return;
@@ -341,13 +391,19 @@ int main(void)
             if (radio_ok) {
                 trx_filtered_poll();
             }
+            /* The EEPROM's users by urgency: the valve latch, the replay
+             * floor (the rim is deaf to new counters until it lands after a
+             * boot), then the rim's own counter. */
+            (void)valve_latch_poll();
             if (cfg_ok) {
                 rim_logic_poll(&logic);
-                (void)ectr_poll(&own_ctr);
-                (void)ectr_keep_ahead(&own_ctr, own_next, TX_CTR_LOW_WATER, TX_CTR_BLOCK);
+                if (!logic.ctr.writing) {
+                    (void)ectr_poll(&own_ctr);
+                    (void)ectr_keep_ahead(&own_ctr, own_next, TX_CTR_LOW_WATER, TX_CTR_BLOCK);
+                }
             }
             if (confirm_pending && tick_reached(now, confirm_at_ms)
-                && send_status(RADIO_STATUS_CONFIRM, false)) {
+                && send_status(confirm_reason, false)) {
                 confirm_pending = false;
             }
             if (tick_reached(now, next_adc_ms)) {

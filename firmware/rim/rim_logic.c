@@ -43,7 +43,13 @@ enum rim_action rim_logic_frame(struct rim_logic *r, const uint8_t *psdu, uint8_
     bool poll = (v == RV_OK || v == RV_REPLAY) && rx.f.dst == r->rx.my_short
                 && radio_poll_decode(&psdu[rx.f.payload_off], rx.f.payload_len, &polled_wheel)
                 && polled_wheel == r->wheel;
-    if (v == RV_OK && !poll && !radio_trigger_decode(rx.payload, rx.f.payload_len, trig)) {
+    uint8_t disarm_mask = 0;
+    bool disarm = v == RV_OK && !poll
+                  && radio_disarm_decode(rx.payload, rx.f.payload_len, &disarm_mask);
+    bool sync = v == RV_OK && rx.f.dst == F154_BROADCAST_ADDR
+                && rx.f.payload_len == RADIO_SYNC_BYTES && rx.payload[0] == RADIO_PT_SYNC;
+    if (v == RV_OK && !poll && !disarm && !sync
+        && !radio_trigger_decode(rx.payload, rx.f.payload_len, trig)) {
         v = RV_BAD_PAYLOAD;     /* authentic, so its counter stays consumed */
     }
     *verdict = v;
@@ -55,13 +61,28 @@ enum rim_action rim_logic_frame(struct rim_logic *r, const uint8_t *psdu, uint8_
             r->last_reject = (uint8_t)v;
         }
         if (v == RV_REPLAY) {
-            return poll ? RIM_POLLED_STALE : RIM_REJECTED_STALE;
+            if (poll) {
+                return RIM_POLLED_STALE;
+            }
+            /* Authentic (the MIC passed) but at or below the floor: the
+             * caller tells the transmitter the floor (a rim that rebooted
+             * lies ahead of it until then). */
+            if (!radio_trigger_decode(&psdu[rx.f.payload_off], rx.f.payload_len, trig)) {
+                trig->wheel_mask = 0;
+            }
+            return RIM_REJECTED_STALE;
         }
         return RIM_NONE;
     }
     r->accepted++;
     if (poll) {
         return RIM_POLLED;
+    }
+    if (sync) {
+        return RIM_NONE;        /* its counter is the message */
+    }
+    if (disarm) {
+        return (disarm_mask & (1u << r->wheel)) ? RIM_DISARM : RIM_NONE;
     }
     return (trig->wheel_mask & (1u << r->wheel)) ? RIM_FIRE : RIM_NONE;
 }

@@ -28,7 +28,7 @@
 #include "radio_proto.h"
 #include "vehicle_cfg.h"
 
-#define RIM_RX_BLOCK            4096ul  /* counters reserved per EEPROM update */
+#define RIM_RX_BLOCK            RADIO_RX_RESERVE_BLOCK  /* counters reserved per EEPROM update */
 #define RIM_RX_LOW_WATER        2048ul  /* renew when H is this close to C */
 #define RIM_REJ_SATURATED       0xFFFFu
 
@@ -38,6 +38,7 @@ enum rim_action {
     RIM_REJECTED_STALE = 2, /* authentic but replayed/old: tell the transmitter */
     RIM_POLLED = 3,     /* authentic poll addressed to this rim: answer now */
     RIM_POLLED_STALE = 4,   /* the same with a stale counter: answer with the floor */
+    RIM_DISARM = 5,     /* authentic disarm for this wheel: close, clear the latch */
 };
 
 struct rim_logic {
@@ -54,7 +55,9 @@ void rim_logic_init(struct rim_logic *r, const struct vehicle_cfg *cfg, uint8_t 
                     uint16_t ctr_area);
 
 /* Judge one received PSDU (len includes the FCS). On RIM_FIRE *trig holds
- * the trigger. *verdict gets the pipeline's verdict. */
+ * the trigger; on RIM_REJECTED_STALE it holds the stale (authentic) trigger,
+ * or a wheel mask of 0 when the stale frame was no trigger. *verdict gets
+ * the pipeline's verdict. */
 enum rim_action rim_logic_frame(struct rim_logic *r, const uint8_t *psdu, uint8_t len,
                                 bool crc_ok, struct radio_trigger *trig,
                                 enum radio_verdict *verdict);

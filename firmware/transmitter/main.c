@@ -17,8 +17,15 @@
  *   2. confirm: RX_AACK_ON; each rim answers with an authenticated status
  *      frame (reason CONFIRM) in its own slot after the burst;
  *   3. unicast: every rim not confirmed gets a unicast trigger with the
- *      hardware's ACK and retries (3 retries, CSMA-CA), then a short
- *      confirmation wait; round robin until all confirmed or the deadline.
+ *      hardware's ACK and retries (3 retries, CSMA-CA), then a confirmation
+ *      wait that grows with the attempts; round robin until all confirmed
+ *      or the decision window closes (the gateway's CLOSE, or
+ *      DLV_WINDOW_MAX_MS without one). A rim that does not confirm its
+ *      first unicast may have rebooted with its replay floor ahead of our
+ *      counter (a stale frame gets a REJECT notice with the floor once the
+ *      rim can speak; before that nothing): the counter then jumps past
+ *      any floor such a rim can hold (RADIO_RX_RESERVE_BLOCK above the
+ *      counter at the TRIGGER; docs/radio_protocol.md 4).
  * The radio idles in RX_AACK_ON (PLL locked): TX_ARET_ON is 2 us away.
  */
 #include <stdbool.h>
@@ -58,7 +65,11 @@
 #define TX_BURST_COPIES         3u
 #define CONFIRM_WINDOW_MS       20u     /* 4 rim slots of 3 ms after the burst + CSMA + margin */
 #define UNICAST_CONFIRM_MS      5u
-#define DELIVERY_DEADLINE_MS    200u
+#define UNICAST_BACKOFF_STEP_MS 1u      /* + per attempt to that rim ... */
+#define UNICAST_BACKOFF_MAX_MS  8u      /* ... up to this: ~80 attempts per rim in a 1 s window */
+/* The gateway closes the window (TL_CMD_CLOSE); without it (a gateway
+ * reset) the transmitter stops on its own after this. */
+#define DLV_WINDOW_MAX_MS       1000u
 /* < RIM_RX_LOW_WATER (2048), so a transmitter reset stays inside every
  * rim's ceiling; polls use ~8 counters a second: one reservation (one
  * EEPROM record) every ~2 minutes of operation. */
@@ -111,6 +122,12 @@ static uint32_t dlv_start_ms;
 static uint32_t dlv_deadline_ms;
 static uint8_t burst_index;
 static uint8_t unicast_wheel;
+static uint8_t unicast_tries[TL_WHEELS];
+static uint32_t dlv_first_ctr;      /* next_counter at the TRIGGER */
+static bool dlv_jumped;             /* the counter jumped past any rebooted rim's floor */
+static bool dlv_close;              /* the gateway closed the window */
+static bool sync_due;               /* the counter jumped: tell every rim (RADIO_PT_SYNC) */
+static bool sync_tx;                /* the sync frame is on air */
 static bool tx_busy;
 static bool go_pending;             /* a TRIGGER waits for a poll's reply */
 
@@ -314,9 +331,16 @@ static void dlv_start(uint8_t seq, uint8_t event, uint8_t mask, uint16_t t0)
     dlv_start_ms = tick_now_ms();
     burst_index = 0;
     unicast_wheel = 0;
+    for (uint8_t w = 0; w < TL_WHEELS; w++) {
+        unicast_tries[w] = 0;
+    }
+    dlv_first_ctr = next_counter;
+    dlv_jumped = false;
+    dlv_close = false;
     dlv_set_state(TL_DLV_BURST);
-    if (poll_active) {
-        /* The polled rim is about to answer: seal the burst while it does. */
+    if (poll_active || sync_tx) {
+        /* The polled rim is about to answer (or our sync is on air): seal
+         * the burst while it does. */
         prepare(event, mask, 1u);
         go_pending = true;
         return;
@@ -332,6 +356,25 @@ static void dlv_next_unicast(void)
         if ((dlv.requested & bit) && !(dlv.confirmed & bit)) {
             unicast_wheel = (uint8_t)((w + 1u) % TL_WHEELS);
             dlv_set_state(TL_DLV_UNICAST);
+            if (unicast_tries[w] != UINT8_MAX) {
+                unicast_tries[w]++;
+            }
+            if (unicast_tries[w] > 1u && !dlv_jumped) {
+                /* Its first unicast was not confirmed: it may have rebooted
+                 * with a floor up to one reservation block above the
+                 * counter it last saw (<= dlv_first_ctr). */
+                uint32_t past = dlv_first_ctr + RADIO_RX_RESERVE_BLOCK + 1u;
+                if (next_counter < past) {
+                    next_counter = past;
+                }
+                dlv_jumped = true;
+                sync_due = true;
+                uart_puts("resync wheel=");
+                uart_put_u32(w);
+                uart_puts(" counter=");
+                uart_put_u32(next_counter);
+                uart_putc('\n');
+            }
             if (send_trigger((uint16_t)(RADIO_RIM_SHORT_BASE + w), true)) {
                 return;
             }
@@ -341,6 +384,15 @@ static void dlv_next_unicast(void)
     (void)trx_rx_aack_on();
     dlv_set_state(TL_DLV_CONFIRM);
     dlv_deadline_ms = tick_now_ms() + UNICAST_CONFIRM_MS;
+}
+
+/* The wait for a unicast's confirmation: longer with every attempt to that
+ * rim (an unreachable rim does not take the air from the others). */
+static uint32_t unicast_wait_ms(void)
+{
+    uint8_t w = (uint8_t)((unicast_wheel + TL_WHEELS - 1u) % TL_WHEELS);
+    uint32_t extra = (uint32_t)unicast_tries[w] * UNICAST_BACKOFF_STEP_MS;
+    return UNICAST_CONFIRM_MS + (extra > UNICAST_BACKOFF_MAX_MS ? UNICAST_BACKOFF_MAX_MS : extra);
 }
 
 /* The poll exchange is over (reply, or its time is up): a waiting trigger goes. */
@@ -380,6 +432,28 @@ static void send_poll(uint32_t now)
     }
 }
 
+/* One broadcast with the current counter (no ACK, no CSMA: we own the air). */
+static void send_sync(void)
+{
+    uint8_t psdu[F154_MAX_PSDU_BYTES];
+    const uint8_t payload[RADIO_SYNC_BYTES] = { RADIO_PT_SYNC };
+    struct f154_tx h = { .ack_request = false, .seq = mac_seq++, .pan = vcfg_pan(&cfg),
+                         .dst = F154_BROADCAST_ADDR, .src = RADIO_TX_SHORT_ADDR,
+                         .sec_level = RADIO_SEC_LEVEL, .frame_counter = take_counter() };
+    uint8_t n = radio_seal(psdu, &h, payload, RADIO_SYNC_BYTES, self_ext);
+    sync_due = false;
+    if (n == 0u || !trx_tx_aret_on(TRX_RETRIES_NONE, TRX_CSMA_OFF)) {
+        (void)trx_rx_aack_on();
+        return;
+    }
+    trx_tx_start(psdu, n);
+    tx_busy = true;
+    sync_tx = true;
+    uart_puts("sync counter=");
+    uart_put_u32(h.frame_counter);
+    uart_putc('\n');
+}
+
 /* Idle air: poll the next rim, unless a trigger may come (PREPARE) or is on. */
 static void poll_tick(uint32_t now)
 {
@@ -398,8 +472,14 @@ static void poll_tick(uint32_t now)
     }
     bool delivering = dlv.state == TL_DLV_BURST || dlv.state == TL_DLV_CONFIRM
                       || dlv.state == TL_DLV_UNICAST;
-    if (!tick_reached(now, next_poll_ms) || poll_active || tx_busy || delivering || prep_valid
-        || !radio_ok || !cfg_ok) {
+    if (poll_active || tx_busy || delivering || prep_valid || !radio_ok || !cfg_ok) {
+        return;
+    }
+    if (sync_due) {
+        send_sync();
+        return;
+    }
+    if (!tick_reached(now, next_poll_ms)) {
         return;
     }
     next_poll_ms = now + POLL_PERIOD_MS;
@@ -410,9 +490,13 @@ static void poll_tick(uint32_t now)
 static void on_tx_end(uint8_t trac)
 {
     tx_busy = false;
-    if (poll_tx) {
+    if (poll_tx || sync_tx) {
         poll_tx = false;
-        (void)trx_rx_aack_on();     /* the reply comes within ~2 ms; a trigger waits for it */
+        sync_tx = false;
+        (void)trx_rx_aack_on();     /* a poll's reply comes within ~2 ms; a trigger waits for it */
+        if (go_pending && !poll_active) {
+            burst_start();          /* a TRIGGER came while the sync was on air */
+        }
         return;
     }
     dlv.frames++;
@@ -434,7 +518,7 @@ static void on_tx_end(uint8_t trac)
         }
         (void)trx_rx_aack_on();
         dlv_set_state(TL_DLV_CONFIRM);
-        dlv_deadline_ms = tick_now_ms() + UNICAST_CONFIRM_MS;
+        dlv_deadline_ms = tick_now_ms() + unicast_wait_ms();
         return;
     }
     (void)trx_rx_aack_on();
@@ -445,7 +529,7 @@ static void dlv_tick(uint32_t now)
     if (dlv.state != TL_DLV_CONFIRM && dlv.state != TL_DLV_UNICAST) {
         return;
     }
-    if (tick_reached(now, dlv_start_ms + DELIVERY_DEADLINE_MS)) {
+    if (dlv_close || tick_reached(now, dlv_start_ms + DLV_WINDOW_MAX_MS)) {
         if (!tx_busy) {
             (void)trx_rx_aack_on();
             dlv_set_state(TL_DLV_GAVE_UP);
@@ -504,6 +588,7 @@ static void on_rx(const uint8_t *psdu, uint8_t len, bool crc_ok)
     /* Stay above every rim's replay floor (it moves ahead at a rim reset). */
     if (st.rx_floor >= next_counter && st.rx_floor < RADIO_COUNTER_EXHAUSTED - 1u) {
         next_counter = st.rx_floor + 1u;
+        sync_due = true;            /* the other rims' ceilings may lie below it now */
     }
     if (prep_valid && st.rx_floor >= prep_first_ctr && dlv.state != TL_DLV_BURST) {
         prep_valid = false;         /* that rim would refuse the sealed copies */
@@ -511,6 +596,14 @@ static void on_rx(const uint8_t *psdu, uint8_t len, bool crc_ok)
     if (poll_active && !poll_tx && w == poll_wheel) {
         polls_answered++;
         poll_done();
+    }
+    if (st.reason == RADIO_STATUS_REJECT && dlv.state == TL_DLV_CONFIRM
+        && (dlv.requested & (1u << w)) && !(dlv.confirmed & (1u << w))
+        && tick_reached(tick_now_ms(), dlv_start_ms + CONFIRM_WINDOW_MS)) {
+        /* It refused a stale trigger and told its floor (next_counter is past
+         * it now): that rim next, at once. */
+        unicast_wheel = w;
+        dlv_deadline_ms = tick_now_ms();
     }
     if (dlv.cmd_status == TL_ST_ACCEPTED && (st.valve & RADIO_FLAG_FIRED)
         && st.event == dlv.event && (dlv.requested & (1u << w))
@@ -589,6 +682,14 @@ static void spi_frame_handle(const struct spi_slave_frame *f)
             uart_puts("prepare event=");
             uart_put_u32(f->data[TL_PAYLOAD_OFFSET]);
             uart_puts(prep_valid ? " sealed\n" : " refused\n");
+            return;
+        }
+        if (cmd == TL_CMD_CLOSE && plen == TL_CLOSE_PAYLOAD) {
+            /* The decision window of that event has closed: a trigger
+             * cannot matter any more. */
+            if (f->data[TL_PAYLOAD_OFFSET] == dlv.event) {
+                dlv_close = true;
+            }
             return;
         }
         if (cmd == TL_CMD_TRIGGER && plen == TL_TRIGGER_PAYLOAD) {

@@ -43,13 +43,14 @@ enum rim_action rim_logic_frame(struct rim_logic *r, const uint8_t *psdu, uint8_
     bool poll = (v == RV_OK || v == RV_REPLAY) && rx.f.dst == r->rx.my_short
                 && radio_poll_decode(&psdu[rx.f.payload_off], rx.f.payload_len, &polled_wheel)
                 && polled_wheel == r->wheel;
+    /* The trigger first: the valve edge waits for nothing else. */
+    bool trigger = v == RV_OK && !poll && radio_trigger_decode(rx.payload, rx.f.payload_len, trig);
     uint8_t disarm_mask = 0;
-    bool disarm = v == RV_OK && !poll
+    bool disarm = v == RV_OK && !poll && !trigger
                   && radio_disarm_decode(rx.payload, rx.f.payload_len, &disarm_mask);
-    bool sync = v == RV_OK && rx.f.dst == F154_BROADCAST_ADDR
+    bool sync = v == RV_OK && !trigger && rx.f.dst == F154_BROADCAST_ADDR
                 && rx.f.payload_len == RADIO_SYNC_BYTES && rx.payload[0] == RADIO_PT_SYNC;
-    if (v == RV_OK && !poll && !disarm && !sync
-        && !radio_trigger_decode(rx.payload, rx.f.payload_len, trig)) {
+    if (v == RV_OK && !poll && !trigger && !disarm && !sync) {
         v = RV_BAD_PAYLOAD;     /* authentic, so its counter stays consumed */
     }
     *verdict = v;
@@ -78,11 +79,11 @@ enum rim_action rim_logic_frame(struct rim_logic *r, const uint8_t *psdu, uint8_
     if (poll) {
         return RIM_POLLED;
     }
-    if (sync) {
-        return RIM_NONE;        /* its counter is the message */
-    }
-    if (disarm) {
-        return (disarm_mask & (1u << r->wheel)) ? RIM_DISARM : RIM_NONE;
+    if (!trigger) {
+        if (disarm && (disarm_mask & (1u << r->wheel))) {
+            return RIM_DISARM;
+        }
+        return RIM_NONE;        /* a sync: its counter is the message */
     }
     return (trig->wheel_mask & (1u << r->wheel)) ? RIM_FIRE : RIM_NONE;
 }

@@ -359,10 +359,13 @@ static void dlv_next_unicast(void)
             if (unicast_tries[w] != UINT8_MAX) {
                 unicast_tries[w]++;
             }
-            if (unicast_tries[w] > 1u && !dlv_jumped) {
-                /* Its first unicast was not confirmed: it may have rebooted
-                 * with a floor up to one reservation block above the
-                 * counter it last saw (<= dlv_first_ctr). */
+            if (unicast_tries[w] > 1u && (dlv.acked & bit) && !dlv_jumped) {
+                /* It received a unicast (its radio ACKed) but did not
+                 * confirm: it may have rebooted with a floor up to one
+                 * reservation block above the counter it last saw
+                 * (<= dlv_first_ctr). Not on a missing ACK (out of reach,
+                 * jammed): the jump would push the counter past the other
+                 * rims' ceilings for nothing. */
                 uint32_t past = dlv_first_ctr + RADIO_RX_RESERVE_BLOCK + 1u;
                 if (next_counter < past) {
                     next_counter = past;

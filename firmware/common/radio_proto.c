@@ -226,3 +226,67 @@ bool radio_status_decode(const uint8_t *p, uint8_t len, struct radio_status *s)
     s->filt_fcs = get16(&p[20]);
     return true;
 }
+
+uint8_t radio_alt_channel(uint8_t primary)
+{
+    return primary >= RADIO_ALT_CHANNEL_SPLIT ? (uint8_t)(primary - RADIO_ALT_CHANNEL_STEP)
+                                              : (uint8_t)(primary + RADIO_ALT_CHANNEL_STEP);
+}
+
+void radio_jam_init(struct radio_jam *j, uint8_t primary)
+{
+    j->primary = primary;
+    j->hist = 0;
+    j->on_alt = false;
+    j->detected = false;
+    j->alt_since_ms = 0;
+    j->last_jam_ms = 0;
+    j->events = 0;
+}
+
+static uint8_t bits_set(uint16_t v)
+{
+    uint8_t n = 0;
+    for (; v; v &= (uint16_t)(v - 1u)) {
+        n++;
+    }
+    return n;
+}
+
+bool radio_jam_sample(struct radio_jam *j, bool busy, uint32_t now_ms)
+{
+    if (j->on_alt) {
+        if ((int32_t)(now_ms - (j->alt_since_ms + RADIO_JAM_HOLD_MS)) < 0) {
+            return false;
+        }
+        j->on_alt = false;      /* look at the primary again */
+        j->hist = 0;
+        return true;
+    }
+    j->hist = (uint16_t)((j->hist << 1) | (busy ? 1u : 0u));
+#if RADIO_JAM_WINDOW < 16u
+    j->hist &= (uint16_t)((1u << RADIO_JAM_WINDOW) - 1u);
+#endif
+    if (bits_set(j->hist) < RADIO_JAM_BUSY_MIN) {
+        return false;
+    }
+    j->on_alt = true;
+    j->detected = true;
+    j->alt_since_ms = now_ms;
+    j->last_jam_ms = now_ms;
+    j->hist = 0;
+    if (j->events != UINT16_MAX) {
+        j->events++;
+    }
+    return true;
+}
+
+uint8_t radio_jam_channel(const struct radio_jam *j)
+{
+    return j->on_alt ? radio_alt_channel(j->primary) : j->primary;
+}
+
+bool radio_jam_recent(const struct radio_jam *j, uint32_t now_ms)
+{
+    return j->detected && (int32_t)(now_ms - (j->last_jam_ms + RADIO_JAM_RECENT_MS)) < 0;
+}

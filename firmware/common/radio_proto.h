@@ -110,6 +110,46 @@ struct radio_status {
     uint16_t filt_fcs;      /* dropped by the radio's filter: bad FCS */
 };
 
+/* ---- jamming: the second channel, agreed in advance ---------------------- */
+/* Both ends derive it from the vehicle record's channel: 10 channels (50 MHz)
+ * away, so one wide-band interferer (a 22 MHz Wi-Fi channel covers four
+ * 802.15.4 channels) cannot cover both; 25 -> 15 (between Wi-Fi 1 and 6). */
+#define RADIO_ALT_CHANNEL_STEP  10u
+#define RADIO_ALT_CHANNEL_SPLIT 21u     /* primary >= this: alt below it */
+/* Jam detection: one energy sample of the primary per 1 ms tick (PHY_RSSI,
+ * "updated every 2 us in receive states", datasheet 8266 9.12.10), busy when
+ * at or above the radio's own CCA mode-1 threshold (RSSI_BASE_VAL + 2 x
+ * CCA_ED_THRES = -76 dBm at the reset value, 9.12.13) while no frame is being
+ * received (the radio is not synchronised on one). Jammed: at least
+ * RADIO_JAM_BUSY_MIN busy samples among the last RADIO_JAM_WINDOW (a duty
+ * of ~40 % over 16 ms; 100 % is seen after 6 ms). The vehicle's own frames
+ * are rare (~10 a second) and the radio is synchronised on them; one it
+ * missed the start of (it was transmitting, or two collided) is at most
+ * 1.7 ms = 2 samples: a threshold of 3 of 8 was reached on the bench by a
+ * rebooted rim among its siblings' confirmations, 6 of 16 never. */
+#define RADIO_JAM_WINDOW        16u
+#define RADIO_JAM_BUSY_MIN      6u
+#define RADIO_JAM_HOLD_MS       100u    /* on the second channel before a new look at the primary */
+#define RADIO_JAM_RECENT_MS     250u    /* "jammed air" is reported this long after a detection */
+
+struct radio_jam {
+    uint8_t primary;
+    uint16_t hist;          /* bit i: sample i ago was busy */
+    bool on_alt;
+    bool detected;          /* ever */
+    uint32_t alt_since_ms;
+    uint32_t last_jam_ms;
+    uint16_t events;        /* detections, saturating */
+};
+
+uint8_t radio_alt_channel(uint8_t primary);
+void radio_jam_init(struct radio_jam *j, uint8_t primary);
+/* One sample (busy as above; ignored while on the second channel). Returns
+ * true when the channel to listen and send on changed: radio_jam_channel(). */
+bool radio_jam_sample(struct radio_jam *j, bool busy, uint32_t now_ms);
+uint8_t radio_jam_channel(const struct radio_jam *j);
+bool radio_jam_recent(const struct radio_jam *j, uint32_t now_ms);
+
 /* ---- verdicts on a received frame (stable numbers, also on the UART) ---- */
 enum radio_verdict {
     RV_OK = 0,

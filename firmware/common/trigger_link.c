@@ -116,6 +116,7 @@ uint8_t tl_rims_encode(uint8_t *p, const struct tl_rims *r)
         q[8] = s->rej_addr;
         q[9] = s->rej_format;
     }
+    p[TL_RIM_STATUS_BYTES * TL_WHEELS] = r->air;
     return TL_RIMS_PAYLOAD;
 }
 
@@ -136,6 +137,7 @@ bool tl_rims_decode(const uint8_t *p, uint8_t plen, struct tl_rims *r)
         s->rej_addr = q[8];
         s->rej_format = q[9];
     }
+    r->air = p[TL_RIM_STATUS_BYTES * TL_WHEELS];
     return true;
 }
 

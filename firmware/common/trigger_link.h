@@ -111,9 +111,12 @@ struct tl_rim_status {
 };
 struct tl_rims {
     struct tl_rim_status rim[TL_WHEELS];
+    uint8_t air;            /* TL_AIR_*: the transmitter's view of the air */
 };
 #define TL_RIM_STATUS_BYTES     10u
-#define TL_RIMS_PAYLOAD         (TL_RIM_STATUS_BYTES * TL_WHEELS)
+#define TL_RIMS_PAYLOAD         (TL_RIM_STATUS_BYTES * TL_WHEELS + 1u)
+#define TL_AIR_JAMMED           0x01u   /* the primary channel was found jammed in the last 250 ms */
+#define TL_AIR_ON_ALT           0x02u   /* the chain is on the second channel now */
 #define TL_AGE_NEVER            0xFFu
 
 /* ---- codec (both ends) --------------------------------------------------- */

@@ -144,6 +144,24 @@ bool trx_take_rx(uint8_t *psdu, uint8_t *len, bool *crc_ok)
     return true;
 }
 
+void trx_set_channel(uint8_t channel)
+{
+    PHY_CC_CCA = (uint8_t)((PHY_CC_CCA & (uint8_t)~CHANNEL_MASK) | (channel & CHANNEL_MASK));
+}
+
+/* The CCA mode-1 threshold RSSI_BASE_VAL + 2 x CCA_ED_THRES [dBm] in PHY_RSSI
+ * units (RSSI = (P - RSSI_BASE_VAL) / 3 + 1, datasheet 8266 9.12.10). */
+#define RSSI_MASK               0x1Fu
+#define CCA_ED_THRES_MASK       0x0Fu
+#define RSSI_DB_PER_STEP        3u
+
+bool trx_energy_busy(void)
+{
+    uint8_t thres_db = (uint8_t)(2u * (CCA_THRES & CCA_ED_THRES_MASK));
+    uint8_t rssi_min = (uint8_t)((thres_db + RSSI_DB_PER_STEP - 1u) / RSSI_DB_PER_STEP + 1u);
+    return trx_state() == RX_AACK_ON && (PHY_RSSI & RSSI_MASK) >= rssi_min;
+}
+
 static void count_filtered(void)
 {
     volatile uint16_t *c = frame_ami ? &filt_fcs : &filt_addr;

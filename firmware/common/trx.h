@@ -76,6 +76,16 @@ bool trx_take_rx(uint8_t *psdu, uint8_t *len, bool *crc_ok);
 
 uint8_t trx_state(void);
 
+/* Change the channel (PHY_CC_CCA.CHANNEL, the CCA mode kept) in an idle on
+ * state; the PLL settles on the new channel within tens of us (datasheet
+ * 8266, 9.7 "Frequency synthesizer"; the bench applies it at once). */
+void trx_set_channel(uint8_t channel);
+
+/* One jam-detection sample (radio_proto.h RADIO_JAM_*): PHY_RSSI at or above
+ * the radio's CCA mode-1 threshold while RX_AACK_ON is idle (not BUSY: no
+ * frame being received). */
+bool trx_energy_busy(void);
+
 /* Frames the hardware filter dropped (saturating). trx_filtered_poll() from
  * the main loop closes a frame that ended without RX_END (a few cycles with
  * interrupts off); the RX_START ISR does the same for back-to-back frames. */

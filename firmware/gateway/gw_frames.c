@@ -19,6 +19,13 @@ static const uint8_t status_data_ids[E2E_P02_DATA_ID_COUNT] = TRIGGER_CHAIN_GW_S
 static const uint8_t ack_data_ids[E2E_P02_DATA_ID_COUNT] = TRIGGER_CHAIN_GW_TRIGGER_ACK_E2E_DATA_IDS;
 static const uint8_t selftest_data_ids[E2E_P02_DATA_ID_COUNT] = TRIGGER_CHAIN_GW_SELF_TEST_E2E_DATA_IDS;
 
+static bool air_jammed;
+
+void gw_frames_set_air_jammed(bool jammed)
+{
+    air_jammed = jammed;
+}
+
 void gw_decision_none(struct gw_decision *d)
 {
     d->state = TRIGGER_CHAIN_GW_STATUS_GW_STATE_MONITORING_CHOICE;
@@ -44,6 +51,7 @@ int gw_frames_status(uint8_t *out, size_t size, const struct gw_decision *d,
     m.gw_sensor_valid = rx_check_valid(rx, RX_CH_SENSOR) ? 1u : 0u;
     m.gw_dynamics_valid = rx_check_valid(rx, RX_CH_DYNAMICS) ? 1u : 0u;
     m.gw_armed = d->armed ? 1u : 0u;
+    m.gw_air_jammed = air_jammed ? 1u : 0u;
     m.gw_rx_accepted = (uint8_t)(rx_check_accepted(rx) & GW_ACCEPTED_SIGNAL_MASK);
 
     int len = trigger_chain_gw_status_pack(out, &m, size);

@@ -32,6 +32,10 @@ void gw_decision_none(struct gw_decision *d);
 
 /* GW_Status with the input validity and accepted-frame count of rx, the
  * alive counter (mod 16) and its E2E CRC. Returns the length or < 0. */
+/* GW_AirJammed of the next GW_Status frames (gw_link.c, from the transmitter's
+ * relayed air state). */
+void gw_frames_set_air_jammed(bool jammed);
+
 int gw_frames_status(uint8_t *out, size_t size, const struct gw_decision *d,
                      const struct rx_check *rx, uint8_t alive_counter);
 

@@ -4,6 +4,7 @@
 #include <avr/io.h>
 
 #include "board.h"
+#include "gw_frames.h"
 #include "gw_link.h"
 #include "spi_master.h"
 #include "tick.h"
@@ -228,6 +229,7 @@ void gw_link_tick(uint32_t now_ms)
         if (tl_read_rims(&link, &r)) {
             rims = r;
             rims_ok = true;
+            gw_frames_set_air_jammed((r.air & TL_AIR_JAMMED) != 0u);
         }
     }
 }

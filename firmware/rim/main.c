@@ -80,6 +80,9 @@ static bool tx_busy;
 static uint16_t tyre_mbar = PRESSURE_FAULT;
 static uint16_t chamber_mbar = PRESSURE_FAULT;
 static uint8_t reject_lines;
+/* Jamming (radio_proto.h RADIO_JAM_*): where the transmitter will look for us. */
+static struct radio_jam jam;
+static uint8_t tuned_ch;
 
 static enum wheel wheel_from_straps(void)
 {
@@ -107,6 +110,8 @@ static void radio_bring_up(void)
         t.ext[i] = self_ext[i];
     }
     radio_ok = trx_init(&t);
+    radio_jam_init(&jam, cfg.channel);
+    tuned_ch = cfg.channel;
     if (radio_ok) {
         uart_puts("radio ok\n");
     } else {
@@ -278,6 +283,31 @@ static void on_frame(const uint8_t *psdu, uint8_t len, bool crc_ok)
     }
 }
 
+/* One sample of the primary per tick (when idle); the move to the second
+ * channel when it is jammed, and back for a new look after the hold. */
+static void jam_tick(uint32_t now)
+{
+    if (!radio_ok || tx_busy) {
+        return;
+    }
+    bool was_recent = radio_jam_recent(&jam, now);
+    if (tuned_ch == jam.primary || jam.on_alt) {
+        bool changed = radio_jam_sample(&jam, tuned_ch == jam.primary && trx_energy_busy(), now);
+        if (changed && jam.on_alt && !was_recent) {
+            uart_puts("air jammed ch=");
+            uart_put_u32(jam.primary);
+            uart_puts(" -> ");
+            uart_put_u32(radio_alt_channel(jam.primary));
+            uart_putc('\n');
+        }
+    }
+    uint8_t want = radio_jam_channel(&jam);
+    if (want != tuned_ch && trx_state() == RX_AACK_ON) {
+        trx_set_channel(want);
+        tuned_ch = want;
+    }
+}
+
 static void report_line(void)
 {
     uart_puts("status tyre=");
@@ -391,6 +421,7 @@ int main(void)
             if (radio_ok) {
                 trx_filtered_poll();
             }
+            jam_tick(now);
             /* The EEPROM's users by urgency: the valve latch, the replay
              * floor (the rim is deaf to new counters until it lands after a
              * boot), then the rim's own counter. */

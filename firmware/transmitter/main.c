@@ -70,6 +70,7 @@
 /* The gateway closes the window (TL_CMD_CLOSE); without it (a gateway
  * reset) the transmitter stops on its own after this. */
 #define DLV_WINDOW_MAX_MS       1000u
+#define UNICAST_OTHER_CHANNEL_EVERY 3u
 /* < RIM_RX_LOW_WATER (2048), so a transmitter reset stays inside every
  * rim's ceiling; polls use ~8 counters a second: one reservation (one
  * EEPROM record) every ~2 minutes of operation. */
@@ -128,6 +129,12 @@ static bool dlv_jumped;             /* the counter jumped past any rebooted rim'
 static bool dlv_close;              /* the gateway closed the window */
 static bool sync_due;               /* the counter jumped: tell every rim (RADIO_PT_SYNC) */
 static bool sync_tx;                /* the sync frame is on air */
+
+/* Jamming (radio_proto.h RADIO_JAM_*): the channel the rims are believed to
+ * listen on, and the one the radio is tuned to (a unicast retry may go to
+ * the other one, and its confirmation wait stays there). */
+static struct radio_jam jam;
+static uint8_t tuned_ch;
 static bool tx_busy;
 static bool go_pending;             /* a TRIGGER waits for a poll's reply */
 
@@ -186,6 +193,8 @@ static void radio_bring_up(void)
         t.ext[i] = self_ext[i];
     }
     radio_ok = trx_init(&t);
+    radio_jam_init(&jam, cfg.channel);
+    tuned_ch = cfg.channel;
     uart_puts(radio_ok ? "radio ok ch=" : "radio fault state=0x");
     if (radio_ok) {
         uart_put_u32(cfg.channel);
@@ -193,6 +202,14 @@ static void radio_bring_up(void)
         uart_put_hex8(trx_state());
     }
     uart_putc('\n');
+}
+
+static void tune(uint8_t ch)
+{
+    if (ch != tuned_ch) {
+        trx_set_channel(ch);
+        tuned_ch = ch;
+    }
 }
 
 static uint32_t take_counter(void)
@@ -298,6 +315,7 @@ static void dlv_finish_if_done(void)
 static void burst_start(void)
 {
     go_pending = false;
+    tune(radio_jam_channel(&jam));
     if (!send_trigger(F154_BROADCAST_ADDR, false)) {
         prep_valid = false;
         dlv_set_state(TL_DLV_CONFIRM);
@@ -378,6 +396,13 @@ static void dlv_next_unicast(void)
                 uart_put_u32(next_counter);
                 uart_putc('\n');
             }
+            /* Every third attempt to a rim on the other channel: it may
+             * judge the primary differently (its jam detection is its own). */
+            uint8_t ch = radio_jam_channel(&jam);
+            if (unicast_tries[w] % UNICAST_OTHER_CHANNEL_EVERY == 0u) {
+                ch = ch == jam.primary ? radio_alt_channel(jam.primary) : jam.primary;
+            }
+            tune(ch);
             if (send_trigger((uint16_t)(RADIO_RIM_SHORT_BASE + w), true)) {
                 return;
             }
@@ -432,6 +457,45 @@ static void send_poll(uint32_t now)
         uart_puts(" answered=");
         uart_put_u32(polls_answered);   /* the last poll's reply is still due */
         uart_putc('\n');
+    }
+}
+
+/* One jam-detection sample per tick on the primary, the channel change when
+ * the verdict changes, and a new burst on the second channel when the
+ * primary turns out jammed during a delivery that is not complete. */
+static void jam_tick(uint32_t now)
+{
+    bool delivering = dlv.state == TL_DLV_CONFIRM || dlv.state == TL_DLV_UNICAST
+                      || dlv.state == TL_DLV_BURST;
+    if (!radio_ok || !cfg_ok || tx_busy) {
+        return;
+    }
+    bool was_recent = radio_jam_recent(&jam, now);
+    bool changed = false;
+    if (tuned_ch == jam.primary || jam.on_alt) {
+        changed = radio_jam_sample(&jam, tuned_ch == jam.primary && trx_energy_busy(), now);
+    }
+    if (changed && jam.on_alt && !was_recent) {
+        uart_puts("air jammed ch=");
+        uart_put_u32(jam.primary);
+        uart_puts(" -> ");
+        uart_put_u32(radio_alt_channel(jam.primary));
+        uart_putc('\n');
+    }
+    if (delivering) {
+        if (changed && jam.on_alt && dlv.state == TL_DLV_CONFIRM
+            && (dlv.confirmed & dlv.requested) != dlv.requested) {
+            /* The burst went into a jammed primary: again, where the rims
+             * have gone (fresh counters; the sealed copies are used). */
+            prep_valid = false;
+            burst_index = 0;
+            dlv_set_state(TL_DLV_BURST);
+            burst_start();
+        }
+        return;                     /* the delivery picks its channels */
+    }
+    if (trx_state() == RX_AACK_ON || trx_state() == PLL_ON) {
+        tune(radio_jam_channel(&jam));
     }
 }
 
@@ -650,6 +714,8 @@ static void publish_rims(void)
         o->rej_addr = r->st.rej_addr;
         o->rej_format = r->st.rej_format;
     }
+    out.air = (uint8_t)((radio_jam_recent(&jam, now) ? TL_AIR_JAMMED : 0u)
+                        | (jam.on_alt ? TL_AIR_ON_ALT : 0u));
     uint8_t n = tl_encode(frame, TL_RSP_RIMS, pub_seq, payload, tl_rims_encode(payload, &out));
     if (spi_slave_publish(SPI_RESP_RIMS, frame, n)) {
         pub_seq++;
@@ -813,6 +879,7 @@ int main(void)
                 next_heartbeat_ms += HEARTBEAT_PERIOD_MS;
                 BOARD_DEBUG_PIN = _BV(BOARD_HEARTBEAT_BIT);
             }
+            jam_tick(now);
             dlv_tick(now);
             poll_tick(now);
             /* Not while a prepared burst waits for its TRIGGER: nothing new

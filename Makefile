@@ -6,6 +6,7 @@
 #   make test        the whole suite (starts its own benches)
 #   make flash-hw BOARD=gateway|transmitter|rim   program a real board with avrdude (docs/hil.md)
 #
+# `make firmware DBC=path` builds the gateway from another CAN database.
 # Other targets: deps, firmware, simbench (the bench binary), stop-sim, sim-status,
 # bench (the figures of docs/performance.md, also `make benchmark`; benchmark-quick:
 # its smoke test), profile (callgrind: where the bench's instructions go),
@@ -26,7 +27,7 @@ BUILD_ID     := $(shell git -C $(ROOT) describe --always --dirty 2>/dev/null || 
 
 APT_PACKAGES := gcc-avr avr-libc binutils-avr simavr libsimavr-dev libelf-dev \
                 pkg-config gcc make python3 python3-venv \
-                qemu-system-x86 busybox-static kmod cpio xz-utils can-utils avrdude valgrind gdb-avr
+                qemu-system-x86 busybox-static kmod cpio xz-utils can-utils avrdude valgrind tshark gdb-avr
 SUDO         := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 BENCH_DIR    := harness/simbench
@@ -50,6 +51,7 @@ apt-deps:
 	done; \
 	if [ -n "$$missing" ]; then \
 	  echo "installing apt packages:$$missing"; \
+	  echo "wireshark-common wireshark-common/install-setuid boolean false" | $(SUDO) debconf-set-selections; \
 	  $(SUDO) apt-get update -qq && \
 	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq --no-install-recommends $$missing; \
 	fi
@@ -63,7 +65,7 @@ $(VENV)/.installed: pyproject.toml
 venv: $(VENV)/.installed
 
 firmware: apt-deps venv
-	@$(MAKE) --no-print-directory -C firmware BUILD=$(BUILD)/firmware BUILD_ID=$(BUILD_ID)
+	@$(MAKE) --no-print-directory -C firmware BUILD=$(BUILD)/firmware BUILD_ID=$(BUILD_ID) $(if $(DBC),DBC=$(abspath $(DBC)))
 
 simbench: $(BENCH_BIN)
 
@@ -109,8 +111,10 @@ profile: deps firmware simbench
 sim-status: venv
 	@$(PY) -m harness sim status
 
+# on every core (pytest-xdist); TEST_JOBS=0 runs it in one process, TEST_JOBS=N in N
+TEST_JOBS    ?= auto
 test: deps firmware simbench
-	@$(PY) -m pytest
+	@$(PY) -m pytest -n $(TEST_JOBS) --dist loadgroup
 
 # The QEMU guest with real SocketCAN (vcan0) for tests/live: a Debian kernel
 # and a busybox initramfs in build/guest (docs/guest.md). Quick once built.

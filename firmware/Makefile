@@ -7,8 +7,8 @@
 # The gateway's CAN code is generated from ../dbc/trigger_chain.dbc into
 # $(BUILD)/gen/ (cantools generate_c_source, fixed point; dbc/gen_e2e.py for
 # the E2E DataIDLists) with the project's venv. `make -C firmware host`
-# builds the gateway's pure logic (CAN acceptance checks, E2E, status
-# frames, the self test and the criterion it runs) as $(BUILD)/host/libgateway_logic.so for the tests.
+# builds the gateway's pure logic (CAN acceptance checks and timing, E2E,
+# status frames, the decision logic, the self test and the criterion it runs) as $(BUILD)/host/libgateway_logic.so for the tests.
 # Common code (common/*.c) is compiled once per MCU into an archive, so an
 # image links only the modules it references (an unused module's ISR never
 # lands in an image that does not call its init, and cannot clash with a
@@ -55,22 +55,32 @@ COMMON_SRCS := $(sort $(wildcard common/*.c))
 # ---- code generated from the CAN database -----------------------------------
 VENV_PY   ?= $(ROOT)/.venv/bin/python
 CANTOOLS  := $(VENV_PY) -m cantools
-DBC       := $(ROOT)/dbc/trigger_chain.dbc
+# Another database: make DBC=path (its SNS_Object cycle and timeout, ...), best
+# into a BUILD of its own. The build copies it to $(BUILD)/trigger_chain.dbc and
+# generates from the copy (the generated names follow the file's name), and the
+# harness reads the copy (the scenarios' default sensor period).
+DBC       ?= $(ROOT)/dbc/trigger_chain.dbc
+override DBC := $(abspath $(DBC))
+BUILD_DBC := $(BUILD)/trigger_chain.dbc
 GEN_E2E   := $(ROOT)/dbc/gen_e2e.py
 GEN_DIR   := $(BUILD)/gen
 GEN_C     := $(GEN_DIR)/trigger_chain.c
 GEN_H     := $(GEN_DIR)/trigger_chain.h
 GEN_E2E_H := $(GEN_DIR)/trigger_chain_e2e.h
 
-$(GEN_C) $(GEN_H) &: $(DBC) Makefile
+$(BUILD_DBC): $(DBC)
+	@mkdir -p $(@D)
+	@cmp -s $< $@ || cp $< $@
+
+$(GEN_C) $(GEN_H) &: $(BUILD_DBC) Makefile
 	@mkdir -p $(GEN_DIR)
 	@echo "  GEN   trigger_chain.c/.h (cantools generate_c_source)"
-	@$(CANTOOLS) generate_c_source --no-floating-point-numbers -o $(GEN_DIR) $(DBC) >/dev/null
+	@$(CANTOOLS) generate_c_source --no-floating-point-numbers -o $(GEN_DIR) $(BUILD_DBC) >/dev/null
 
-$(GEN_E2E_H): $(DBC) $(GEN_E2E) Makefile
+$(GEN_E2E_H): $(BUILD_DBC) $(GEN_E2E) Makefile
 	@mkdir -p $(GEN_DIR)
 	@echo "  GEN   trigger_chain_e2e.h (dbc/gen_e2e.py)"
-	@$(VENV_PY) $(GEN_E2E) $(DBC) -o $(GEN_DIR) >/dev/null
+	@$(VENV_PY) $(GEN_E2E) $(BUILD_DBC) -o $(GEN_DIR) >/dev/null
 
 # The gateway links the generated pack/unpack code; its own objects need the
 # generated headers first.
@@ -179,7 +189,8 @@ endef
 HOST_CC     ?= gcc
 HOST_DIR    := $(BUILD)/host
 HOST_LIB    := $(HOST_DIR)/libgateway_logic.so
-HOST_SRCS   := gateway/rx_check.c gateway/gw_frames.c gateway/gw_selftest.c common/e2e.c common/decision.c
+HOST_SRCS   := gateway/rx_check.c gateway/gw_frames.c gateway/gw_selftest.c gateway/can_time.c \
+               gateway/gw_logic.c gateway/gw_cal.c common/crc16.c common/e2e.c common/decision.c
 HOST_CFLAGS := -std=gnu11 -O2 -g -Wall -Wextra -Werror -fPIC -shared \
                -fno-fast-math -ffp-contract=off -Icommon -Igateway -I$(GEN_DIR)
 
@@ -191,14 +202,14 @@ $(HOST_LIB): $(HOST_SRCS) $(wildcard gateway/*.h common/*.h) $(GEN_C) $(GEN_H) $
 .PHONY: all size clean host gateway-host gen
 .DEFAULT_GOAL := all
 
-gen: $(GEN_C) $(GEN_H) $(GEN_E2E_H)
+gen: $(GEN_C) $(GEN_H) $(GEN_E2E_H) $(BUILD_DBC)
 
 # `host` builds every host library; `gateway-host` only the gateway's.
 gateway-host: $(HOST_LIB)
 
 host: gateway-host
 
-all: $(ELFS) $(HEXS) $(BUILD_ID_FILE)
+all: $(ELFS) $(HEXS) $(BUILD_ID_FILE) $(BUILD_DBC)
 	$(print_size)
 
 size: $(ELFS)

@@ -16,6 +16,22 @@ from typing import Any
 
 REQUIRED = object()
 OPTIONAL = object()          # no default: absent means "not used" (e.g. no braking)
+DBC_CYCLE = object()         # default: SNS_Object's GenMsgCycleTime in the firmware build's DBC
+
+
+def build_dbc_path() -> Path:
+    """The DBC the firmware in paths.FIRMWARE was built from (firmware/Makefile
+    copies it there), else the project's."""
+    from . import dbc, paths
+    built = paths.FIRMWARE / "trigger_chain.dbc"
+    return built if built.exists() else dbc.DBC_PATH
+
+
+def sensor_cycle_s(dbc_path: str | Path | None = None) -> float:
+    """SNS_Object's GenMsgCycleTime [s] in dbc_path (default: the build's DBC)."""
+    from . import dbc
+    db = dbc.database(str(dbc_path or build_dbc_path()))
+    return db.get_message_by_name("SNS_Object").cycle_time / 1000.0
 
 
 @dataclass(frozen=True)
@@ -52,7 +68,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "leave_lane_s": Key(float, OPTIONAL, 0.0, 600.0, doc="the obstacle leaves the lane (the sensor loses it)"),
     },
     "sensor": {
-        "period_s": Key(float, 0.01, 0.005, 0.2, doc="frame period (the DBC: SNS_Object every 10 ms)"),
+        "period_s": Key(float, DBC_CYCLE, 0.005, 0.2,
+                        doc="frame period; default: SNS_Object's GenMsgCycleTime in the DBC of the firmware build"),
+        "jitter_s": Key(float, 0.0, 0.0, 0.1, doc="cycle jitter: each frame's instant off its nominal one, "
+                                                  "up to this (uniform) or with this standard deviation (normal)"),
+        "jitter_dist": Key(str, "uniform", choices=("uniform", "normal"), doc="the jitter's distribution"),
         "latency_s": Key(float, 0.0, 0.0, 0.5, doc="measurement to frame on the bus"),
         "distance_noise_m": Key(float, 0.0, 0.0, 5.0, doc="standard deviation of the distance"),
         "dropout": Key(float, 0.0, 0.0, 1.0, doc="probability that a frame is not sent"),
@@ -65,6 +85,29 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "road": {
         "mu": Key(float, 1.0, 0.05, 1.5, doc="peak friction coefficient"),
+        "mu_left": Key(float, OPTIONAL, 0.05, 1.5, doc="split friction: the left wheels' road (wheel model); absent: mu"),
+        "mu_right": Key(float, OPTIONAL, 0.05, 1.5, doc="... the right wheels' road; absent: mu"),
+    },
+    "vehicle": {
+        "model": Key(str, "point_mass", choices=("point_mass", "wheels"),
+                     doc="point_mass: friction-capped braking; wheels: four wheels, mu-slip, ABS, yaw"),
+        "mass_kg": Key(float, 1400.0, 100.0, 5000.0, doc="ego mass (both models)"),
+        "wheelbase_m": Key(float, 2.637, 1.0, 5.0, doc="wheel model: wheelbase"),
+        "track_m": Key(float, 1.535, 0.8, 2.5, doc="wheel model: track width"),
+        "front_load_share": Key(float, 0.61, 0.2, 0.8, doc="wheel model: static front axle load share"),
+        "cg_height_m": Key(float, 0.55, 0.2, 1.5, doc="wheel model: centre of gravity height (load transfer)"),
+        "brake_balance_front": Key(float, 0.7, 0.3, 0.9, doc="wheel model: front share of the brake torque"),
+        "wheel_radius_m": Key(float, 0.30, 0.15, 0.6, doc="wheel model: rolling radius"),
+        "wheel_inertia_kgm2": Key(float, 0.4, 0.05, 5.0, doc="wheel model: wheel inertia (seed Ch. 8: 0.4)"),
+        "cornering_front_n_per_rad": Key(float, 100e3, 1e3, 1e6, doc="wheel model: front axle cornering stiffness"),
+        "cornering_rear_n_per_rad": Key(float, 120e3, 1e3, 1e6, doc="wheel model: rear axle cornering stiffness"),
+    },
+    "abs": {
+        "algorithm": Key(str, "threshold", choices=("threshold", "gradient"),
+                         doc="seed Ch. 8: (a) slip threshold, (b) force/slip gradient (Eq. 8.1/8.2)"),
+        "delta_torque_nm": Key(float, 200.0, 1.0, 2000.0, doc="brake torque step (seed: 200 Nm)"),
+        "period_s": Key(float, 0.03, 0.001, 0.5, doc="control period (seed: 0.03 s)"),
+        "slip_target": Key(float, 0.05, 0.005, 0.5, doc="algorithm (a): slip threshold s* (seed: 0.05)"),
     },
     "rim": {
         "actuator": Key(str, "burst_disc", choices=("burst_disc", "valve"), doc="what opens the link"),
@@ -77,7 +120,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "valve_b": Key(float, 0.4, 0.0, 0.99, doc="ISO 6358 critical pressure ratio"),
         "valve_delay_s": Key(float, 0.01, 0.0, 1.0, doc="valve switching delay"),
         "disc_area_mm2": Key(float, 150.0, 0.1, 2000.0, doc="burst disc effective area"),
-        "disc_delay_s": Key(float, 0.0015, 0.0, 1.0, doc="initiator and rupture delay"),
+        "disc_delay_s": Key(float, 0.002, 0.0, 1.0, doc="initiator and rupture delay (plant.pneumatics' default)"),
+        "failed": Key(list, [], choices=("FL", "FR", "RL", "RR"),
+                      doc="rims whose link never opens (dead rim, cut radio link, stuck valve)"),
     },
     "radio": {
         "frame_loss": Key(float, 0.0, 0.0, 1.0, doc="per-link frame loss probability"),
@@ -115,6 +160,13 @@ def _check(path: str, section: str, key: str, spec: Key, value: Any) -> Any:
     elif t is str:
         if not isinstance(value, str):
             raise ScenarioError(f"{where}: must be a string, not {type(value).__name__} {value!r}")
+    elif t is list and spec.choices is not None:
+        if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+            raise ScenarioError(f"{where}: must be a list of names ({', '.join(spec.choices)}), not {value!r}")
+        bad = [v for v in value if v not in spec.choices]
+        if bad or len(set(value)) != len(value):
+            raise ScenarioError(f"{where}: {bad or value!r}: each must be one of {', '.join(spec.choices)}, once")
+        return list(value)
     elif t is list:
         if not isinstance(value, list) or not all(
                 isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
@@ -144,7 +196,9 @@ class Scenario:
         return self.values[""]["duration_s"]
 
 
-def parse(text: str, path: str = "<scenario>") -> Scenario:
+def parse(text: str, path: str = "<scenario>", dbc_path: str | Path | None = None) -> Scenario:
+    """dbc_path: the DBC whose SNS_Object cycle is the default sensor period
+    (default: the firmware build's, build_dbc_path())."""
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -171,9 +225,16 @@ def parse(text: str, path: str = "<scenario>") -> Scenario:
                 raise ScenarioError(f"{path}: {section + '.' if section else ''}{key}: required key missing")
             elif spec.default is OPTIONAL:
                 out[key] = None
+            elif spec.default is DBC_CYCLE:
+                out[key] = sensor_cycle_s(dbc_path)
             else:
                 out[key] = spec.default
         values[section] = out
+    sen = values["sensor"]
+    span = {"uniform": 1.0, "normal": 3.0}[sen["jitter_dist"]]
+    if sen["jitter_s"] * span >= sen["period_s"] / 2:
+        raise ScenarioError(f"{path}: sensor.jitter_s: {sen['jitter_s']} s ({sen['jitter_dist']}) must reach "
+                            f"less than half the period ({sen['period_s']} s): frames would change order")
     dur = values[""]["duration_s"]
     for section, keys in values.items():
         for key, v in keys.items():
@@ -183,7 +244,7 @@ def parse(text: str, path: str = "<scenario>") -> Scenario:
     return Scenario(path, values)
 
 
-def load(path: str | Path) -> Scenario:
+def load(path: str | Path, dbc_path: str | Path | None = None) -> Scenario:
     p = Path(path)
     try:
         text = p.read_text()
@@ -191,7 +252,7 @@ def load(path: str | Path) -> Scenario:
         raise ScenarioError(f"{p}: no such scenario file") from None
     except (IsADirectoryError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"{p}: cannot read the scenario: {exc}") from None
-    return parse(text, str(p))
+    return parse(text, str(p), dbc_path)
 
 
 LIBRARY = Path(__file__).resolve().parents[1] / "plant" / "scenarios"

@@ -40,9 +40,12 @@ def test_replay_of_the_campaign_tail_completes_and_logs_nothing_per_reset():
     cmds = list(commands(TAIL))
     assert sum(c.startswith(("reset ", "power_cut ")) for _, c in cmds) == 14
     with Bench() as b:
-        logged_at_start = len(b.stderr_text())
+        logged_at_start = None
         expected_t = 0
         for _, cmd in cmds:
+            if logged_at_start is None and cmd.startswith(("reset ", "power_cut ")):
+                # every chip has booted once (its once-per-chip notes are out)
+                logged_at_start = len(b.stderr_text())
             reply = b.command(cmd)
             if cmd.startswith("run "):
                 expected_t += int(cmd.split()[1])
@@ -54,7 +57,8 @@ def test_replay_of_the_campaign_tail_completes_and_logs_nothing_per_reset():
         boots = [t for t, text in b.uart_lines("rim_rl") if t >= t_reset and text.startswith("rim ")]
         assert boots, "rim_rl did not boot after its last reset"
         # at the default level (warnings) a reset writes nothing to the log: it
-        # wrote 280 bytes each, and the campaign's 215 filled the pipe
+        # wrote 280 bytes each, and the campaign's 215 filled the pipe (once-per-chip
+        # notes of the first boot are not per reset)
         assert len(b.stderr_text()) == logged_at_start, b.stderr_text()[logged_at_start:][:500]
 
 

@@ -116,6 +116,7 @@ uint8_t tl_rims_encode(uint8_t *p, const struct tl_rims *r)
         q[8] = s->rej_addr;
         q[9] = s->rej_format;
     }
+    p[TL_RIM_STATUS_BYTES * TL_WHEELS] = r->air;
     return TL_RIMS_PAYLOAD;
 }
 
@@ -136,6 +137,7 @@ bool tl_rims_decode(const uint8_t *p, uint8_t plen, struct tl_rims *r)
         s->rej_addr = q[8];
         s->rej_format = q[9];
     }
+    r->air = p[TL_RIM_STATUS_BYTES * TL_WHEELS];
     return true;
 }
 
@@ -164,6 +166,11 @@ uint8_t tl_send_trigger(struct trigger_link *l, uint8_t event, uint8_t wheel_mas
 uint8_t tl_send_prepare(struct trigger_link *l, uint8_t event, uint8_t wheel_mask)
 {
     return send_event_cmd(l, TL_CMD_PREPARE, event, wheel_mask);
+}
+
+uint8_t tl_send_close(struct trigger_link *l, uint8_t event)
+{
+    return send_event_cmd(l, TL_CMD_CLOSE, event, TL_WHEEL_MASK_ALL);
 }
 
 /* One read: request header, then zeros while the response comes back. */

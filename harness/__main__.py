@@ -39,6 +39,8 @@ EPILOGS = {
     "run": "examples:\n  python -m harness run plant/scenarios/ccrs_50.toml --json out.json --report out/\n"
            "  python -m harness run plant/scenarios/ --junit junit.xml     (the library, for CI)",
     "benchmark": "example:\n  python -m harness benchmark --quick --json bench.json",
+    "sweep": "examples:\n  python -m harness sweep SWEEP.toml --list      (the runs; nothing run)\n"
+             "  python -m harness sweep SWEEP.toml --workers 2 --out DIR     (docs/sweeps.md: the file)",
     "tester": "examples:\n  python -m harness tester selftest\n  python -m harness tester arm -i socketcan -c can0\n"
               "  python -m harness tester set-calibration --param 0x60 --context hil",
 }
@@ -181,6 +183,8 @@ def main(argv: list[str] | None = None) -> int:
 
     from .sweep import cli as sweep_cli
     sweep_cli.add_parser(sub)
+    sub.choices["sweep"].epilog = EPILOGS["sweep"]
+    sub.choices["sweep"].formatter_class = argparse.RawDescriptionHelpFormatter
 
     te = parser("tester", help="send an authenticated TST_Command and show the gateway's answer")
     te.add_argument("command", choices=["selftest", "arm", "disarm", "reset-counters", "set-calibration"],

@@ -180,6 +180,10 @@ class AirPcap:
         self.close()
 
 
+#: dissectors that would misread the trigger chain's payloads (a Wireshark disabled_protos file)
+NOT_ON_THE_AIR = ("zbee_nwk",)
+
+
 def wireshark_tables(vehicle: Vehicle, key: bytes | None = None) -> dict[str, list[str]]:
     """The UAT rows Wireshark's IEEE 802.15.4 dissector needs to check the MICs:
     {'ieee802154_keys': [...], '802154_addresses': [...]} (each row as for tshark's
@@ -206,4 +210,7 @@ def write_wireshark_config(folder: str | os.PathLike, vehicle: Vehicle | None = 
     for table, rows in wireshark_tables(vehicle, key).items():
         (out / table).write_text("# written by harness/pcap.py for the bench's air capture\n"
                                  + "".join(r + "\n" for r in rows))
+    # the trigger chain's payloads are its own (docs/radio_protocol.md), not ZigBee: Wireshark's
+    # ZigBee NWK heuristic takes some of them for ZigBee frames and calls them malformed
+    (out / "disabled_protos").write_text("".join(p + "\n" for p in NOT_ON_THE_AIR))
     return out

@@ -33,7 +33,7 @@ def _parsers():
 
 def test_every_option_has_help_and_every_command_an_example():
     top, subs = _parsers()
-    assert set(subs) == {"sim", "live", "trace", "inspect", "run", "benchmark", "tester"}
+    assert {"sim", "live", "trace", "inspect", "run", "benchmark", "tester"} <= set(subs)
     for name, p in {"": top, **subs}.items():
         assert p.epilog and "python -m harness" in p.epilog and "example" in p.epilog, name
         for a in p._actions:

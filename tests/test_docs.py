@@ -25,6 +25,7 @@ SKIP = {
     "--bench": "the suite itself", "--live": "needs vcan0",
     "run plant/scenarios/ ": "the whole library: tests/test_cosim.py runs every scenario",
     "run plant/scenarios/  ": "the whole library",
+    "harness sweep": "needs a sweep file of the user's; tests/test_sweep.py runs sweeps",
 }
 
 
@@ -46,10 +47,14 @@ def sh_lines():
             yield doc, cmd
 
 
-PY_BLOCKS = list(blocks("python"))
+#: python blocks that read what an earlier command of the doc wrote, and who tests that
+PY_SKIP = {"build/sweeps/": "reads a sweep's output (tests/test_sweep.py reads the rows' parquet)"}
+PY_BLOCKS = [pytest.param(d, code, id=f"{d.name}:{i}",
+                          marks=[pytest.mark.skip(reason=why) for k, why in PY_SKIP.items() if k in code])
+             for i, (d, code) in enumerate(blocks("python"))]
 
 
-@pytest.mark.parametrize("doc,code", PY_BLOCKS, ids=[f"{d.name}:{i}" for i, (d, _) in enumerate(PY_BLOCKS)])
+@pytest.mark.parametrize("doc,code", PY_BLOCKS)
 def test_python_blocks_run(doc, code, tmp_path):
     env = dict(os.environ, TRIGGER_CHAIN_SIM_DIR=str(tmp_path / "sim"))
     r = subprocess.run([sys.executable, "-c", code], cwd=paths.ROOT, env=env, capture_output=True, text=True)

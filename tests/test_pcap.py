@@ -56,6 +56,7 @@ def trigger_run(tmp_path_factory):
                and any(r.fields["reason"] in ("crc", "collision", "jam") for r in rx
                        if (r.fields["src"], r.fields["t0"]) == (f.fields["src"], f.fields["t0"]))]
     s["damaged_frames"] = damaged
+    s["channels"] = [str(f.fields["ch"]) for f in frames]
     return out, s
 
 
@@ -65,7 +66,7 @@ def test_every_frame_dissected_fcs_good_every_mic_verified(trigger_run):
     assert len(rows) == s["radio"]["frames"] > 50
     assert all(r["_ws.malformed"] == "" for r in rows)
     assert all(r["wpan.fcs_ok"] == "1" for r in rows)
-    assert all(r["wpan-tap.ch_num"] == "25" for r in rows)
+    assert [r["wpan-tap.ch_num"] for r in rows] == s["channels"] and "25" in s["channels"]
     assert [int(r["frame.number"]) for r in rows if r["wpan-tap.lqi"] == "64"] == s["damaged_frames"]
     assert all(r["wpan-tap.lqi"] == "255" for r in rows if int(r["frame.number"]) not in s["damaged_frames"])
     secured = [r for r in rows if r["wpan.security"] in ("1", "True")]

@@ -5,12 +5,14 @@ The sweep is small and short (0.6 s of virtual time a run): two speeds at
 which CCRs-like runs must trigger, each with the project's images and with
 rim_fr running the bad_opcode test image (a chip crash: a failed run that must
 be a row, not the end of the sweep). The resume goes through the scheduler of
-the distributed test (the engine is the same; its workers are up already).
+the distributed test (the engine is the same; its workers are up already),
+and there a worker is killed in the middle of a run: Dask runs it again.
 """
 from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -152,12 +154,30 @@ def test_the_same_sweep_through_a_dask_scheduler_and_two_workers(embedded, tmp_p
         for _ in range(2):
             procs.append(subprocess.Popen([str(DASK), "worker", addr, "--nthreads", "1", "--host", "127.0.0.1",
                                            "--no-dashboard"], **common))
+        out = tmp_path / "out"
+        good = {r.key for r in spec.load(f).runs if not r.images}
         with Client(addr) as c:
             c.wait_for_workers(2)
-        out = tmp_path / "out"
-        r = sweep_cli(str(f), "--scheduler", addr, "--out", str(out))
-        assert r.returncode == 1, r.stderr
-        assert what(table(out)) == what(table(out0))
+            sweep = subprocess.Popen([sys.executable, "-m", "harness", "sweep", str(f), "--scheduler", addr,
+                                      "--out", str(out)], cwd=paths.ROOT, stdout=subprocess.PIPE,
+                                     stderr=subprocess.PIPE, text=True)
+            # a worker is lost in the middle of a run: kill the process running one
+            busy = None
+            while busy is None:
+                assert sweep.poll() is None, "the sweep ended before a run was seen in progress"
+                busy = next(((w, k) for w, ks in c.processing().items() for k in ks
+                             if str(k).startswith("run-") and str(k)[4:] in good), None)
+                time.sleep(0.01)
+            worker, key = busy
+            pid = c.run(os.getpid, workers=[worker])[worker]
+            os.kill(pid, signal.SIGKILL)
+            stdout, stderr = sweep.communicate()
+        assert sweep.returncode == 1, stderr
+        rows = table(out)
+        # Dask ran the lost run again on a worker that was alive: the same rows
+        assert what(rows) == what(table(out0))
+        rerun = next(x for x in rows if x["key"] == key[4:])
+        assert rerun["outcome"] == "triggered" and not rerun["worker"].endswith(f":{pid}")
         s = json.loads((out / report.SUMMARY).read_text())
         assert s["workers"] == 2 and s["scheduler"] == addr and s["complete"]
         resume_after_a_run_is_removed(f, out, ["--scheduler", addr])

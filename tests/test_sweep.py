@@ -240,3 +240,21 @@ def test_junit_has_one_case_per_run(tmp_path):
     assert "invalid opcode" in cases[2].find("error").get("message")
     assert json.loads(json.dumps(report.counts(rows))) == {"triggered": 1, "not_triggered": 0, "missed": 1,
                                                            "false": 0, "failed": 1}
+
+
+@pytest.mark.parametrize("tty", [False, True])
+def test_progress_on_a_terminal_and_off_it(tty):
+    import io
+
+    from harness.sweep.engine import Progress
+
+    buf = io.StringIO()
+    pr = Progress(total=3, done=1, tty=tty, stream=buf)
+    pr.update({"outcome": "triggered"})
+    pr.update({"outcome": "failed"})
+    pr.close()
+    text = buf.getvalue()
+    if tty:
+        assert "3/3" in text and "1 failed" in text
+    else:
+        assert text.splitlines()[-1].startswith("sweep: 3/3 runs, ") and text.endswith(", 1 failed\n")

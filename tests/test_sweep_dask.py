@@ -189,3 +189,27 @@ def test_the_same_sweep_through_a_dask_scheduler_and_two_workers(embedded, tmp_p
             p.wait()
         procs[0].terminate()
         procs[0].wait()
+
+
+def test_ctrl_c_keeps_every_finished_row_and_marks_the_summary_partial(embedded, tmp_path):
+    f, out0, _ = embedded
+    out = tmp_path / "out"
+    journal = out / store.JOURNAL
+    p = subprocess.Popen([sys.executable, "-m", "harness", "sweep", str(f), "--workers", "1", "--out", str(out)],
+                         cwd=paths.ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    while not (journal.exists() and journal.read_text().endswith("\n")):
+        assert p.poll() is None, "the sweep ended before its first row"
+        time.sleep(0.02)
+    p.send_signal(signal.SIGINT)
+    _, stderr = p.communicate()
+    assert p.returncode == 130, stderr
+    kept, bad = store.read_journal(out)
+    assert kept and bad == 0 and f"interrupted: {len(kept)} of 4 rows kept" in stderr
+    s = json.loads((out / report.SUMMARY).read_text())
+    assert s["partial"] and not s["complete"] and s["rows"] == len(kept) < 4
+    assert [x["key"] for x in table(out)] == [x["key"] for x in sorted(kept, key=lambda r: r["run"])]
+    # the same values as the whole sweep's rows (a table of fewer rows has fewer columns)
+    def given(x: dict) -> dict:
+        return {k: v for k, v in x.items() if v is not None}
+    same = {x["key"]: given(x) for x in what(table(out0))}
+    assert all(same[x["key"]] == given(x) for x in what(table(out)))

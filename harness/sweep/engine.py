@@ -150,7 +150,7 @@ def run(sweep: Sweep, out: Path, *, workers: int | None = None, scheduler: str |
         except SweepError:
             _close(client)
             raise
-    rows = store.RowStore(out, kept, checkpoint_s=checkpoint_s)
+    rows = store.RowStore(out, kept, checkpoint_s=checkpoint_s, wanted=wanted)
     complete = False
     progress = None
     try:
@@ -170,8 +170,7 @@ def run(sweep: Sweep, out: Path, *, workers: int | None = None, scheduler: str |
                 progress.update(row)
         complete = True
     except KeyboardInterrupt:
-        print(f"\ninterrupted: {len(rows.rows)} of {len(sweep.runs)} rows kept in {out / store.JOURNAL}; "
-              f"--resume runs the rest", file=stream)
+        pass
     finally:
         if progress is not None:
             progress.close()
@@ -180,7 +179,7 @@ def run(sweep: Sweep, out: Path, *, workers: int | None = None, scheduler: str |
         if client is not None:
             _close(client)
         wall = time.monotonic() - t0
-        final = [r for r in rows.rows.values() if r["key"] in wanted]
+        final = list(rows.rows.values())           # the journal's rows of this sweep
         extra = {"runs_per_wall_min": round(rate, 2) if rate else None, "resumed_rows": len(kept),
                  "rows_of_other_sweeps_ignored": ignored, "journal_lines_unreadable": bad_lines,
                  "scheduler": scheduler or "embedded LocalCluster"}
@@ -190,5 +189,7 @@ def run(sweep: Sweep, out: Path, *, workers: int | None = None, scheduler: str |
         report.write_junit(out, sweep, final)
         report.write_summary(out, summary)
     if not complete:
+        print(f"\ninterrupted: {len(final)} of {len(sweep.runs)} rows kept in {out / store.JOURNAL}; "
+              f"--resume runs the rest", file=stream)
         raise KeyboardInterrupt
     return summary

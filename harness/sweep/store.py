@@ -92,10 +92,12 @@ def write_tables(out: Path, rows: list[dict]) -> None:
 class RowStore:
     """The journal and the tables of one sweep's output folder."""
 
-    def __init__(self, out: Path, rows: list[dict] | None = None, checkpoint_s: float = CHECKPOINT_S):
+    def __init__(self, out: Path, rows: list[dict] | None = None, checkpoint_s: float = CHECKPOINT_S,
+                 wanted: set[str] | None = None):
         self.out = Path(out)
         self.out.mkdir(parents=True, exist_ok=True)
         self.rows: dict[str, dict] = {r["key"]: r for r in rows or []}
+        self.wanted = wanted          # the keys of this sweep (None: every key of the journal)
         self.checkpoint_s = checkpoint_s
         self._journal = open(self.out / JOURNAL, "a")
         self._last = -math.inf
@@ -117,5 +119,10 @@ class RowStore:
         self._last = time.monotonic()
 
     def close(self) -> None:
-        self.flush()
+        """The tables from the journal as it is on disk: a row written there just
+        before an interrupt (Ctrl-C between the journal and memory) is in them too."""
         self._journal.close()
+        rows, _ = read_journal(self.out)
+        self.rows = {r["key"]: r for r in rows if self.wanted is None or r["key"] in self.wanted}
+        self._dirty = True
+        self.flush()

@@ -11,5 +11,6 @@ keeps one row per run as it completes, and reports counts, bounds and plots.
     store    rows as they complete: a journal, Parquet and CSV, resume
     engine   the Dask side: cluster, submission, retries, progress
     report   summary.json, the 95 % bounds, the plots, JUnit XML
+    cli      ``python -m harness sweep`` (harness/__main__.py adds it)
 """
 from .spec import SweepError, load, parse  # noqa: F401

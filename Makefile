@@ -5,6 +5,7 @@
 #   make test        the whole suite (starts its own benches)
 #   make flash-hw BOARD=gateway|transmitter|rim   program a real board with avrdude (docs/hil.md)
 #
+# `make firmware DBC=path` builds the gateway from another CAN database.
 # Other targets: deps, firmware, simbench (the bench binary), stop-sim, sim-status,
 # bench (the figures of docs/performance.md, also `make benchmark`; benchmark-quick:
 # its smoke test), profile (callgrind: where the bench's instructions go),
@@ -25,7 +26,7 @@ BUILD_ID     := $(shell git -C $(ROOT) describe --always --dirty 2>/dev/null || 
 
 APT_PACKAGES := gcc-avr avr-libc binutils-avr simavr libsimavr-dev libelf-dev \
                 pkg-config gcc make python3 python3-venv \
-                qemu-system-x86 busybox-static kmod cpio xz-utils can-utils avrdude valgrind
+                qemu-system-x86 busybox-static kmod cpio xz-utils can-utils avrdude valgrind tshark
 SUDO         := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 BENCH_DIR    := harness/simbench
@@ -49,6 +50,7 @@ apt-deps:
 	done; \
 	if [ -n "$$missing" ]; then \
 	  echo "installing apt packages:$$missing"; \
+	  echo "wireshark-common wireshark-common/install-setuid boolean false" | $(SUDO) debconf-set-selections; \
 	  $(SUDO) apt-get update -qq && \
 	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq --no-install-recommends $$missing; \
 	fi
@@ -62,14 +64,14 @@ $(VENV)/.installed: pyproject.toml
 venv: $(VENV)/.installed
 
 firmware: apt-deps venv
-	@$(MAKE) --no-print-directory -C firmware BUILD=$(BUILD)/firmware BUILD_ID=$(BUILD_ID)
+	@$(MAKE) --no-print-directory -C firmware BUILD=$(BUILD)/firmware BUILD_ID=$(BUILD_ID) $(if $(DBC),DBC=$(abspath $(DBC)))
 
 simbench: $(BENCH_BIN)
 
 $(BENCH_BIN): $(BENCH_SRC) $(BENCH_HDR) Makefile | apt-deps
 	@mkdir -p $(@D)
 	@echo "  CC    simbench"
-	@$(CC) $(BENCH_CFLAGS) $$(pkg-config --cflags simavr) -o $@ $(BENCH_SRC) -lsimavr -lelf
+	@$(CC) $(BENCH_CFLAGS) $$(pkg-config --cflags simavr) -o $@ $(BENCH_SRC) -lsimavr -lelf -pthread
 
 # The live bench where the kernel has CAN and vcan0 exists (make vcan): paced to
 # the wall clock at TIME_SCALE, its CAN bus bridged to CAN_CHANNEL; otherwise the

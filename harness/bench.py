@@ -18,6 +18,7 @@ import re
 import select
 import socket
 import subprocess
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Mapping
@@ -25,6 +26,34 @@ from typing import Iterable, Mapping
 from . import paths
 
 F_CPU_HZ = 16_000_000
+
+#: the kinds of event the bench emits (docs/protocol.md, the event tables)
+EVENT_KINDS = ("uart", "pin", "pwm", "spi", "input", "warn", "crash", "halt", "power", "reset", "eeprom",
+               "frame", "rx", "error", "state", "overload")
+#: event sources that are not chips: the CAN bus and the air
+BUS_SOURCES = ("can", "air")
+#: I/O ports per MCU and their widths: AT90CAN128 datasheet 1.1 "Pin Configurations" (ports A-F,
+#: PG4..PG0), ATmega128RFA1 datasheet 1.1 "Pin-out" (ports B, D-F, PG5..PG0)
+MCU_PORTS = {"at90can128": {"A": 8, "B": 8, "C": 8, "D": 8, "E": 8, "F": 8, "G": 5},
+             "atmega128rfa1": {"B": 8, "D": 8, "E": 8, "F": 8, "G": 6}}
+CHIP_MCU = {"gateway": "at90can128"}          # the others: ATmega128RFA1
+
+
+def chip_pins(chip: str) -> list[str]:
+    """The pin names of chip's MCU, e.g. ['B0', ..., 'G5']."""
+    ports = MCU_PORTS[CHIP_MCU.get(chip, "atmega128rfa1")]
+    return [f"{port}{bit}" for port, width in ports.items() for bit in range(width)]
+
+
+def check_kinds(kinds) -> set[str]:
+    """The event kinds asked for, each one the bench emits (else a BenchError listing them)."""
+    out = set(kinds)
+    bad = sorted(out - set(EVENT_KINDS))
+    if bad:
+        raise BenchError(f"unknown event kind{'s' if len(bad) > 1 else ''} {', '.join(map(repr, bad))}: "
+                         f"the bench emits {', '.join(EVENT_KINDS)}")
+    return out
+
 
 _FIELD = re.compile(r'(\w+)=("(?:[^"\\]|\\.)*"|\S+)')
 
@@ -71,6 +100,32 @@ class Event:
             raise BenchError(f"malformed event line from the bench: {line!r}")
         rest = parts[4] if len(parts) == 5 else ""
         return cls(int(parts[1]), parts[2], parts[3], parse_fields(rest), line)
+
+
+def gdb_args(gdb: Mapping[str, int] | None) -> list[str]:
+    """simbench's --gdb options for {chip: port} (port 0: any free one); a chip
+    that does not exist or a port out of range is a BenchError."""
+    out = []
+    for chip, port in (gdb or {}).items():
+        if chip not in paths.CHIPS:
+            raise BenchError(f"gdb: unknown chip {chip!r}: chips are {', '.join(paths.CHIPS)}")
+        if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
+            raise BenchError(f"gdb: {chip}'s port {port!r} is not a TCP port (0..65535, 0: any free one)")
+        out += ["--gdb", f"{chip}={port}"]
+    return out
+
+
+def parse_gdb_ports(text: str) -> dict[str, int]:
+    """hello's gdb=rim_fl:1234,gateway:1235 -> {chip: port}"""
+    out = {}
+    for item in filter(None, text.split(",")):
+        chip, _, port = item.partition(":")
+        out[chip] = int(port)
+    return out
+
+
+def gdb_command_line(port: int, image: str | os.PathLike = "") -> str:
+    return f"avr-gdb -ex 'target remote :{port}' {image}".rstrip()
 
 
 def seconds_to_cycles(seconds: float) -> int:
@@ -128,6 +183,7 @@ class Bench:
         binary: str | os.PathLike | None = None,
         extra_args: Iterable[str] = (),
         keep_events: bool = True,
+        gdb: Mapping[str, int] | None = None,
     ):
         chosen = dict(paths.DEFAULT_IMAGES)
         for chip, image in (images or {}).items():
@@ -145,20 +201,49 @@ class Bench:
             argv += ["--quantum-cyc", str(quantum_cyc)]
         if pty:
             argv.append("--pty")
+        argv += gdb_args(gdb)
         argv += list(extra_args)
+        # The bench's stderr (its log) goes to a file, never to a pipe: a pipe that
+        # nobody reads during the runs fills at 64 KiB and then blocks the bench
+        # (issue 13 point 8: a campaign's resets hung it that way). Its own process
+        # group: a Ctrl-C in the terminal reaches Python only, which then closes the
+        # bench in order (the bench ends at the end of its stdin in any case).
+        self._stderr = tempfile.TemporaryFile(prefix="simbench-", suffix=".log")
         self._proc = subprocess.Popen(
-            argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE
+            argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self._stderr, process_group=0
         )
         self._chan = _Channel(self._proc.stdout.fileno(), self._proc.stdin.fileno(), self._close_pipes)
         self._init_common(keep_events)
         first = self._chan.readline()
         if first is None or not first.startswith("READY"):
-            err = self._proc.stderr.read().decode(errors="replace") if self._proc.stderr else ""
             self._proc.wait()
+            err = self.stderr_text()
             msg = first or err
             m = re.search(r'FATAL msg=("(?:[^"\\]|\\.)*")', msg or "")
             raise BenchError(json.loads(m.group(1)) if m else f"the bench did not start: {msg.strip()}")
         self.info = parse_fields(first[len("READY "):])
+
+    @property
+    def gdb_ports(self) -> dict[str, int]:
+        """{chip: TCP port} of the chips with a gdb server (127.0.0.1)."""
+        return parse_gdb_ports(str(self.info.get("gdb", "")))
+
+    def gdb_command(self, chip: str) -> str:
+        """The avr-gdb line to type for chip's server (docs/debugging.md)."""
+        ports = self.gdb_ports
+        if chip not in ports:
+            raise BenchError(f"{chip} has no gdb server on this bench (Bench(gdb={{{chip!r}: 0}}))")
+        image = self.images.get(chip, "") if hasattr(self, "images") else ""
+        return gdb_command_line(ports[chip], image)
+
+    def gdb_attach(self, chip: str, port: int = 0) -> int:
+        """Start a gdb server for chip on the running bench (it does not halt the
+        chip); returns its port."""
+        port = int(self.command(f"gdb {chip} {int(port)}")["port"])
+        ports = self.gdb_ports
+        ports[chip] = port
+        self.info["gdb"] = ",".join(f"{c}:{p}" for c, p in ports.items())
+        return port
 
     @classmethod
     def attach(cls, socket_path: str | os.PathLike | None = None, keep_events: bool = True) -> "Bench":
@@ -176,6 +261,7 @@ class Bench:
             raise BenchError(f"cannot reach the bench at {socket_path}: {exc.strerror}") from None
         self = cls.__new__(cls)
         self._proc = None
+        self._stderr = None
         self._sock = sock
         self._chan = _Channel(sock.fileno(), sock.fileno(), sock.close)
         self._init_common(keep_events)
@@ -215,14 +301,26 @@ class Bench:
             raise BenchError("the bench is closed")
         self._chan.send(line)
         infos = []
+        cut = None
         while True:
             reply = self._chan.readline()
             if reply is None:
                 raise BenchError(f"the bench exited during {line.split()[0]!r}{self._stderr_tail()}")
+            if reply.startswith("ERR stalled=") or (cut and reply.startswith("ERR")):
+                # the watchdog's report (simbench/watchdog.c): the bench ends
+                raise BenchError(str(parse_fields(reply[3:]).get("msg", reply)))
+            if cut:
+                raise BenchError(f"malformed line from the bench: {cut!r}")
             if reply.startswith("E "):
-                ev = self._dispatch(reply)
+                try:
+                    ev = self._dispatch(reply)
+                except BenchError:
+                    cut = reply     # a line the watchdog's report may have cut short
+                    continue
                 if on_event:
                     on_event(ev)
+            elif reply == "":
+                continue        # the end of a line cut short by the watchdog's report
             elif reply.startswith("I "):
                 infos.append(parse_fields(reply[2:]))
             elif reply.startswith("OK"):
@@ -282,14 +380,25 @@ class Bench:
     def attached(self) -> bool:
         return self._proc is None
 
+    def stderr_text(self) -> str:
+        """What the bench this object started wrote on its stderr so far (its log:
+        simavr's messages up to --log-level); "" for an attached bench."""
+        if self._stderr is None:
+            return ""
+        try:
+            fd = self._stderr.fileno()
+            return os.pread(fd, os.fstat(fd).st_size, 0).decode(errors="replace")
+        except (ValueError, OSError):
+            return ""
+
     def _stderr_tail(self) -> str:
-        if self._proc is None or self._proc.stderr is None:
+        if self._proc is None:
             return ""
         try:
             self._proc.wait(timeout=5)
-            tail = self._proc.stderr.read().decode(errors="replace").strip().splitlines()[-5:]
-        except (subprocess.TimeoutExpired, ValueError, OSError):
+        except subprocess.TimeoutExpired:
             return ""
+        tail = self.stderr_text().strip().splitlines()[-5:]
         return (": " + " | ".join(tail)) if tail else ""
 
     # -- time -----------------------------------------------------------------
@@ -426,18 +535,47 @@ class Bench:
     def chips(self) -> list[dict]:
         return self.command("chips").get("items", [])
 
+    @property
+    def chip_names(self) -> tuple[str, ...]:
+        chips = self.info.get("chips") if isinstance(getattr(self, "info", None), dict) else None
+        return tuple(str(chips).split(",")) if chips else tuple(getattr(self, "images", paths.CHIPS))
+
+    def _check_chip(self, chip: str, *, sources: bool = False) -> None:
+        valid = self.chip_names + (BUS_SOURCES if sources else ())
+        if chip not in valid:
+            raise BenchError(f"unknown chip {chip!r}: {'sources' if sources else 'chips'} are {', '.join(valid)}")
+
+    def _check_pin(self, chip: str, pin: str) -> str:
+        """'B5', 'PB5' or 'pb5' -> 'B5', a pin of chip's MCU (else a BenchError listing them)."""
+        self._check_chip(chip)
+        p = pin[1:] if len(pin) == 3 and pin[0] in "Pp" else pin
+        p = p.upper()
+        valid = chip_pins(chip)
+        if p not in valid:
+            ports = MCU_PORTS[CHIP_MCU.get(chip, "atmega128rfa1")]
+            raise BenchError(f"{chip} has no pin {pin!r}: its {CHIP_MCU.get(chip, 'atmega128rfa1').upper()} has "
+                             + ", ".join(f"{port}0-{port}{w - 1}" for port, w in ports.items()))
+        return p
+
     def select(self, kind: str | None = None, chip: str | None = None) -> list[Event]:
+        if kind is not None:
+            check_kinds([kind])
+        if chip is not None:
+            self._check_chip(chip, sources=True)
         return [e for e in self.events if (kind is None or e.kind == kind) and (chip is None or e.chip == chip)]
 
     def uart_lines(self, chip: str, port: int = 0) -> list[tuple[int, str]]:
+        self._check_chip(chip)
+        if port not in (0, 1):
+            raise BenchError(f"USART port {port!r}: the chips have USART0 and USART1 (0 or 1)")
         return [(e.t_cyc, str(e.fields["text"])) for e in self.select("uart", chip)
                 if int(e.fields.get("port", 0)) == port]
 
     def pin_edges(self, chip: str, pin: str) -> list[tuple[int, int | str]]:
-        pin = pin[1:] if len(pin) == 3 and pin[0] in "Pp" else pin
+        pin = self._check_pin(chip, pin)
         out = []
         for e in self.select("pin", chip):
-            if e.fields.get("pin") == pin.upper():
+            if e.fields.get("pin") == pin:
                 lv = e.fields["level"]
                 out.append((e.t_cyc, "z" if lv == "z" else int(lv)))
         return out
@@ -463,8 +601,8 @@ class Bench:
             except subprocess.TimeoutExpired:
                 self._proc.kill()
                 self._proc.wait()
-            if self._proc.stderr:
-                self._proc.stderr.close()
+            if self._stderr is not None:
+                self._stderr.close()
         else:
             self._chan.close()
 

@@ -18,6 +18,8 @@ Measures, in one run on this machine (docs/performance.md says how and why):
    the sensor's phase varied) per wall minute on the embedded Dask cluster with
    1 and 2 workers, the scaling efficiency, and the same runs each as a fresh
    ``python -m harness run`` process (what a worker's reuse saves).
+6. the wheel model (plant/chassis.py) alone: the wall time of a 6 s scenario that
+   brakes for its last 2 s, and per simulated second of braking (issue 17).
 
 Wall-clock figures depend on the machine and its load; they are reported, not
 asserted (the test suite checks virtual-time figures only), together with the
@@ -121,6 +123,26 @@ def throughput(names: list[str]) -> dict:
             "wall_share_plant": round(wall["plant"] / total, 3),
             "wall_share_harness": round(1 - (wall["bench"] + wall["plant"]) / total, 3),
             "scenarios": len(names)}
+
+
+def wheel_model_cost() -> dict:
+    """The wheel model alone (plant/chassis.py, no bench): a 6 s ccrs-like run (50 km/h,
+    braking from 4 s, stationary target 80 m ahead, 10 ms calls as the co-simulation makes)
+    and the wall time per simulated second of braking (the part that is stepped)."""
+    from plant.chassis import WheeledScene, WheeledVehicle
+    from plant.vehicle import Vehicle, fitted_pressure_model
+
+    ego = WheeledVehicle(50.0, pressure_model=fitted_pressure_model())
+    ego.brake(4.0, 15.0, 0.15)
+    sc = WheeledScene(ego, Vehicle.obstacle(0.0), gap_m=80.0)
+    w = time.perf_counter()
+    for k in range(1, 601):
+        sc.advance_to(k * 0.01)
+    wall = time.perf_counter() - w
+    braking = (sc.standstill_s[0] or sc.t[-1]) - 4.0
+    return {"wheel_model_6s_scenario_wall_s": round(wall, 4),
+            "wheel_model_per_braking_virtual_s_wall_s": round(wall / braking, 4),
+            "wheel_model_steps_count": sc.steps}
 
 
 def machine() -> dict:
@@ -253,6 +275,8 @@ def run(quick: bool = False, progress=print, preset: dict | None = None) -> dict
     out["throughput_scenarios_count"] = tp["scenarios"]
     for part in ("bench", "plant", "harness"):
         out[f"throughput_{part}_wall_share"] = tp[f"wall_share_{part}"]
+    progress("wheel model")
+    out.update(wheel_model_cost())
     progress("trigger latency")
     out.update(_latency_keys("latency_", latency(p["latency_runs"])))
     if p["latency_loss10"]:

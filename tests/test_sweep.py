@@ -169,27 +169,36 @@ def _summary(triggered: bool, t: float | None = None, lat: dict | None = None) -
             "pressure_bar": {w: {} for w in ("FL", "FR", "RL", "RR")}}
 
 
-J = {"window": True, "band_m": 0.3, "slack_s": 0.015, "latency_limit_ms": 5.0}
+J = {"window": True, "band_m": 0.3, "slack_s": 0.005, "latency_limit_ms": 5.0}
+
+
+W = (2.0, 2.02, 2.03)          # opens, closes, confirmation due: the limit is 2.035 s
 
 
 @pytest.mark.parametrize("summary,window,outcome,reason", [
-    (_summary(True, 2.005, dict(FL=3.3, FR=3.3, RL=3.3, RR=3.3)), (2.0, 2.02), "triggered", ""),
-    (_summary(True, 1.990), (2.0, 2.02), "false", "before the window opened at 2.0 s"),
-    (_summary(True, 2.046), (2.0, 2.02), "missed", "after the limit 2.045 s"),   # 2.02 + 10 ms + 15 ms
-    (_summary(False), (2.0, 2.02), "missed", "no trigger although the minimum gap fell to -0.3 m"),
-    (_summary(False), (2.0, None), "not_triggered", ""),         # in the band only: either is right
-    (_summary(False), (None, None), "not_triggered", ""),
-    (_summary(True, 2.0), (None, None), "false", "never fell to +0.3 m"),
-    (_summary(True, 2.005, dict(FL=3.3, FR=5.2, RL=3.3, RR=3.3)), (2.0, 2.02), "triggered",
+    (_summary(True, 2.005, dict(FL=3.3, FR=3.3, RL=3.3, RR=3.3)), W, "triggered", ""),
+    (_summary(True, 1.990), W, "false", "before the window opened at 2.0 s"),
+    (_summary(True, 2.036), W, "missed", "after the limit 2.035 s"),        # 2.03 + the 5 ms budget
+    (_summary(False), W, "missed", "no trigger although the minimum gap fell to -0.3 m at 2.02 s (due by 2.035 s)"),
+    (_summary(False), (2.0, None, None), "not_triggered", ""),         # in the band only: either is right
+    (_summary(False), (None, None, None), "not_triggered", ""),
+    (_summary(False), (5.99, 5.995, 5.998), "not_triggered", ""),      # due after the scenario's end
+    (_summary(True, 2.0), (None, None, None), "false", "never fell to +0.3 m"),
+    (_summary(True, 2.005, dict(FL=3.3, FR=5.2, RL=3.3, RR=3.3)), W, "triggered",
      "latency 5.2 ms over the limit 5.0 ms"),
-    (_summary(True, 2.005, dict(FL=3.3, FR=3.3, RL=3.3)), (2.0, 2.02), "triggered", "only 3 of 4 valves opened"),
+    (_summary(True, 2.005, dict(FL=3.3, FR=3.3, RL=3.3)), W, "triggered", "only 3 of 4 valves opened"),
 ])
 def test_the_verdict_against_the_window_and_the_latency_limit(summary, window, outcome, reason):
-    sc = scenario.load(scenario.LIBRARY / "ccrs_50.toml")            # sensor period 10 ms, no [expect]
-    v = judge.verdict(summary, sc, judge.Window(*window, frames=0, oracle_calls=0), J)
+    sc = scenario.load(scenario.LIBRARY / "ccrs_50.toml")            # 6 s, no [expect]
+    v = judge.verdict(summary, sc, judge.Window(*window, frames=0), J)
     assert v["outcome"] == outcome
     assert v["passed"] is (reason == "")
     assert reason in v["reasons"]
+
+
+def test_the_default_slack_is_issue_12s_processing_budget():
+    from harness import timing_campaign
+    assert spec.Judge().slack_s == timing_campaign.PROCESSING_BUDGET_S
 
 
 def test_the_verdict_against_the_scenarios_expectation():

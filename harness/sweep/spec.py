@@ -32,8 +32,9 @@ MAX_RUNS = 10_000_000         # beyond this the expansion itself is the mistake
 #: the oracle's band (docs/decision.md): the decision window opens at a minimum
 #: gap of +0.3 m and closes at -0.3 m
 BAND_M = 0.3
-#: issue 6: a trigger may come one sensor period plus 15 ms after the window closes
-DECISION_SLACK_S = 0.015
+#: issue 12: a trigger may come the processing budget after the frame that confirms
+#: it (harness/timing_campaign.py PROCESSING_BUDGET_S; tests/test_sweep.py checks)
+DECISION_SLACK_S = 0.005
 JUDGE_KEYS = {"window": bool, "band_m": float, "slack_s": float, "latency_limit_ms": float}
 
 
@@ -52,7 +53,7 @@ class Axis:
 class Judge:
     window: bool = True                  # the trigger inside the oracle's window
     band_m: float = BAND_M
-    slack_s: float = DECISION_SLACK_S    # after the window closes, plus one sensor period
+    slack_s: float = DECISION_SLACK_S    # after the frame that confirms the inevitability
     latency_limit_ms: float | None = None
 
 

@@ -85,7 +85,7 @@ def run_task(task: dict) -> dict:
         window = judging.decision_window(keep[0], sc, j["band_m"]) if j["window"] else None
         row.update(judging.verdict(summary, sc, window, j))
         if window is not None:
-            row["window_oracle_calls"] = window.oracle_calls
+            row["window_frames"] = window.frames
         summary = dict(summary)
         summary.pop("scenario", None)
         summary.pop("wall_time_s", None)

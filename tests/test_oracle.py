@@ -105,12 +105,14 @@ def test_stationary_obstacle_by_hand():
 @given(v=st.floats(0, 200 / 3.6), a0=st.floats(0, 9.0), d=st.floats(0, 200),
        vo=st.floats(0, 200 / 3.6), Do=st.floats(0, 10.0))
 @example(v=2.2250738585e-313, a0=0.0, d=0.0, vo=0.0, Do=0.0)   # found by hypothesis: a subnormal speed
+@example(v=2.1735543334046062e-122, a0=1.0, d=2.2250738585e-313, vo=0.0, Do=0.0)   # ... and a subnormal gap
 def test_random_states_agree_with_closed_forms(v, a0, d, vo, Do):
     r = min_gap(v, a0, d, vo, Do)
     assert r.min_gap_m == pytest.approx(closed_form_min_gap(v, a0, d, vo, Do), abs=1e-5)
     # the oracle takes a subnormal input (below 2.2e-308) as the zero it is
-    # physically (harness/oracle.py): a speed of 1e-313 m/s closes no gap of 0 m
-    v, vo = (x if abs(x) >= sys.float_info.min else 0.0 for x in (v, vo))
+    # physically (harness/oracle.py): a speed of 1e-313 m/s closes no gap of 0 m,
+    # and a gap of 1e-313 m is a gap of 0 m that any forward speed closes
+    v, vo, d = (x if abs(x) >= sys.float_info.min else 0.0 for x in (v, vo, d))
     assert r.collision == (r.min_gap_m < 0 or (d == 0 and v > vo))
     if r.collision:
         assert r.t_collision_s <= r.t_min_s + 1e-9

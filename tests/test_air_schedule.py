@@ -46,7 +46,11 @@ def test_polls_round_robin_every_reply_in_its_window():
         report = [l for _, l in b.uart_lines("transmitter") if l.startswith("polls ")]
     assert_no_overlap(fs)
     polls = [f for f in fs if f["src"] == "transmitter" and f["type"] == POLL_TYPE]
-    rims = [f for f in fs if f["src"] != "transmitter"]
+    # the rims' boot announcements (issue 13: reason boot, ACK requested, each rim in its
+    # slot) come before the first poll; after them a rim speaks only when polled
+    announce = [f for f in fs if f["src"] != "transmitter" and f["t0"] < polls[0]["t0"]]
+    assert sorted(f["src"] for f in announce) == sorted(paths.RIMS), announce
+    rims = [f for f in fs if f["src"] != "transmitter" and f["t0"] > polls[0]["t0"]]
     assert len(polls) >= POLL_REPORT_EVERY
     wheels = [p["dst"] - RIM_SHORT_BASE for p in polls]
     assert wheels == [(wheels[0] + k) % 4 for k in range(len(wheels))]

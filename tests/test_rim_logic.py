@@ -47,6 +47,7 @@ RIM_NONE, RIM_FIRE, RIM_STALE = 0, 1, 2
 ECTR_LOADED, ECTR_BLANK, ECTR_CORRUPT = 0, 1, 2
 CTR_AREA = 0x040
 RX_BLOCK, RX_LOW_WATER = 4096, 2048
+BOOT_WINDOW, EE_BUSY_POLLS = 64, 3      # rim_logic.h RIM_BOOT_WINDOW; host_api.c "3.4 ms"
 
 # The bench vehicle record (firmware/common/vehicle_cfg.c)
 KEY = b"bench-vehicle-01"
@@ -108,6 +109,7 @@ def lib():
     L.h_rim_writing.restype = ctypes.c_bool
     L.h_ee_set_cut.argtypes = [ctypes.c_long, ctypes.c_int]
     L.h_ee_writes.restype = ctypes.c_long
+    L.h_ee_dead.restype = ctypes.c_bool
     L.h_adc_code_to_mbar.restype = ctypes.c_uint16
     L.h_adc_code_to_sensor_mv.restype = ctypes.c_uint16
     L.h_radio_seal.restype = ctypes.c_uint8
@@ -376,13 +378,61 @@ def test_hostile_sequences_never_open_the_valve(lib, steps):
         assert rim.rx(f)[0] != RIM_FIRE
 
 
-def test_just_booted_rim_refuses_new_counters_until_its_reservation_lands(lib):
+def test_just_booted_rim_accepts_its_boot_window_once_the_mark_lands(lib):
+    """Issue 13: a reset rim first programs one boot mark (one EEPROM byte, "3.4 ms":
+    EE_BUSY_POLLS polls here) and may then accept the BOOT_WINDOW counters above its
+    floor, while its reservation (8 bytes) is still being written; a counter beyond
+    the window waits for the reservation."""
     rim = Rim(lib, settle=False)
-    assert lib.h_rim_writing()
+    assert not lib.h_rim_writing()                      # the mark first, not the record
     f = frame(trigger(), 1)
     assert rim.rx(f) == (RIM_NONE, RV["BEYOND_CEILING"])
-    rim.settle()
+    rim.settle(EE_BUSY_POLLS + 1)                       # the mark has landed
+    assert lib.h_rim_writing()                          # the reservation is on its way
     assert rim.rx(f) == (RIM_FIRE, RV["OK"])
+    beyond = frame(trigger(), 1 + BOOT_WINDOW)
+    assert rim.rx(beyond) == (RIM_NONE, RV["BEYOND_CEILING"])
+    rim.settle()
+    assert rim.rx(beyond) == (RIM_FIRE, RV["OK"])
+    # marks erased after the reservation: the next boot's floor is the reservation
+    rim.reset()
+    assert rim.highest == lib.h_rim_committed()
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 40), st.sampled_from([-1, 0x00, 0x5A, 0xFE, 0xFF]),
+                          st.integers(0, 60), st.integers(1, 5)), min_size=1, max_size=8))
+def test_boot_marks_never_accept_a_counter_twice(lib, boots):
+    """Power cuts at any EEPROM write of the boot sequence (mark, reservation, the marks'
+    erase; the byte hit left as it was or torn to a value), each boot followed by a few
+    polls and fresh counters just above the floor, the way the transmitter resyncs:
+    after every boot every frame accepted before is refused again."""
+    rim = Rim(lib)
+    accepted: list[bytes] = []
+    tx = 0
+    for cut, torn, polls, fresh in boots:
+        lib.h_ee_power_on()                             # power on (after a cut) ...
+        lib.h_ee_set_cut(cut, torn)                     # ... and off again at write #cut
+        rim.load = lib.h_rim_init(rim.record, rim.wheel)    # the boot (its mark write may be cut)
+        for f in accepted:
+            assert rim.rx(f)[0] != RIM_FIRE
+        for _ in range(polls):
+            if lib.h_ee_dead():
+                break                                   # the chip is off: it accepts nothing
+            rim.settle(1)
+            if lib.h_ee_dead():
+                break                                   # the chip is off: it accepts nothing
+            tx = max(tx, rim.highest) + 1
+            for _ in range(fresh):
+                f = frame(trigger(mask=1), tx)
+                if rim.rx(f) == (RIM_FIRE, RV["OK"]):
+                    accepted.append(f)
+                tx += 1
+        lib.h_ee_power_on()
+        rim.reset()
+        rim.settle()
+        for f in accepted:
+            assert rim.rx(f)[0] != RIM_FIRE
 
 
 def test_counter_jump_beyond_the_ceiling_moves_it(lib):

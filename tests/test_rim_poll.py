@@ -1,6 +1,6 @@
 """The rim speaks only when polled (docs/radio_protocol.md 3): a rim that is
 transmitting cannot hear a trigger, so it never transmits unasked except to
-confirm one. Only rim_fl runs the rim image; the test plays the transmitter,
+confirm one, to answer a stale one, or to announce its boot. Only rim_fl runs the rim image; the test plays the transmitter,
 with frames built independently of the firmware (harness/ieee802154.py).
 
 Budget of a reply (the transmitter waits POLL_REPLY_MS = 6 ms for it): the
@@ -38,6 +38,7 @@ REASON = {"periodic": 0, "reject": 2, "boot": 3}
 REPLY_WINDOW_S = 0.006          # POLL_REPLY_MS of the transmitter
 HDR = 14
 STALE_GAP_S = 0.050             # STALE_REPLY_GAP_MS of the rim
+ANNOUNCE_TRIES, FRAME_RETRIES = 5, 3    # BOOT_ANNOUNCE_TRIES (rim/main.c), TRX_FRAME_RETRIES (trx.h)
 
 
 def air_s(psdu_len: int) -> float:
@@ -70,9 +71,16 @@ def send_poll(b: Bench, frame: bytes) -> tuple[int, list]:
 
 
 def test_an_unpolled_rim_never_transmits(bench):
-    """Booted, reserved, idle for 2 s more: not one frame from the rim."""
+    """Booted, reserved, idle for 2 s more: not one frame from the rim after its boot
+    announcement (issue 13: a status frame with reason boot and its floor, ACK
+    requested, again every 10 ms while unanswered, at most 5 times; here nobody
+    ACKs, so 5 x 4 attempts, all within BOOT_S)."""
+    boot = rim_frames(bench)
+    assert boot and len(boot) <= ANNOUNCE_TRIES * (FRAME_RETRIES + 1), len(boot)
+    assert all(bytes.fromhex(str(e.fields["psdu"]))[HDR + 2] == REASON["boot"] for e in boot)
+    t = bench.t_cyc
     bench.run(2.0)
-    assert rim_frames(bench) == []
+    assert rim_frames(bench, t) == []
 
 
 def test_a_poll_gets_one_reply_within_the_window(bench):

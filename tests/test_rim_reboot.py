@@ -4,12 +4,14 @@ The chain: gw_trigger (gateway) -> SPI -> transmitter -> 802.15.4 -> four rims, 
 in test_trigger_chain.py. T is the end of the TRIGGER's SPI frame.
 
 Point 1: rim FL's power is cut for 1 ms at T + d (d from -300 ms to +0.5 ms) or for
-50 ms. After its reboot its replay floor is its persisted ceiling, up to one
-reservation block (RADIO_RX_RESERVE_BLOCK) above the transmitter's counter, and it
-refuses new counters until its first reservation is written (8 EEPROM bytes of
-3.4 ms, each started from the 1 ms tick: <= 8 x 4 ms = 32 ms). Required: FL opens
-within a few reservation times of its boot, here <= BOOT_TO_VALVE_MAX_MS, while
-the other three open from the burst (first copy: < NO_LOSS_VALVE_MAX_US).
+50 ms. After its reboot its replay floor lies up to one reservation block
+(RADIO_RX_RESERVE_BLOCK) above the transmitter's counter; it programs one boot mark
+(one EEPROM byte, 3.4 ms) and may then accept the 64 counters above that floor, and
+announces the floor in a status frame; the transmitter takes that rim's counters from
+an upper lane (the other rims keep theirs). Required: FL opens within
+BOOT_TO_VALVE_MAX_MS of its power returning, while the other three open from the
+burst (< NO_LOSS_VALVE_MAX_US; + one ACK of 0.55 ms when FL's announcement comes
+just before the trigger).
 
 Point 2: a power cut 3 or 10 ms after FL's valve opened: the rim drives the valve
 again at its boot from its EEPROM latch, within the boot time (< 5 ms here: UART
@@ -26,9 +28,12 @@ BOOT_S = 0.5
 TRIGGER_FRAME_BYTES = 8
 SETTLE_S = 0.3
 NO_LOSS_VALVE_MAX_US = 4000
-# the reservation (<= 32 ms, see above) + one unicast round of the transmitter
-# (a unicast with its ACK 1.5 ms + the confirmation wait, <= 13 ms) + margin
-BOOT_TO_VALVE_MAX_MS = 50.0
+# power-on to main (banner, configuration: ~3.5 ms) + the mark (3.4 ms, started and
+# seen from the 1 ms tick: <= 5.4 ms) + the announcement (CSMA-CA <= 2.2 ms, 1.66 ms on
+# air, ACK 0.55 ms) + the transmitter's unicast (seal 0.6 ms, 1.1 ms on air, the MIC
+# check 0.4 ms) = 15.4 ms; + the siblings' confirmations of the burst when the boot
+# falls into their slots (CSMA-CA defers to them: up to 2 x 2.2 ms) = 19.8 ms
+BOOT_TO_VALVE_MAX_MS = 20.0
 LATCH_REDRIVE_MAX_MS = 5.0
 CUT_OFFSETS_MS = [-300, -100, -30, -10, -3, -1, 0, 0.5]
 

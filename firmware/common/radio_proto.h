@@ -39,13 +39,6 @@
 #define RADIO_PT_RIM_STATUS     0x10u
 #define RADIO_PT_POLL           0x20u
 #define RADIO_PT_DISARM         0x02u
-#define RADIO_PT_SYNC           0x21u
-
-/* Sync: type only, broadcast, no ACK. Sent after the transmitter's counter
- * jumped past a rebooted rim's floor: every other rim sees the new counter
- * at once (beyond its ceiling it moves the ceiling, ~32 ms), so a trigger
- * that follows is not refused by them (docs/radio_protocol.md 4). */
-#define RADIO_SYNC_BYTES        1u
 
 /* Disarm: type, wheel mask. An authentic disarm for its wheel closes the
  * valve and clears its EEPROM latch (valve.h); the workshop's step after a

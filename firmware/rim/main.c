@@ -50,6 +50,17 @@
 #define CONFIRM_GUARD_MS        1u
 #define TX_CTR_BLOCK            256ul
 #define TX_CTR_LOW_WATER        128ul
+/* The own counter's share of a boot mark (rim_logic.h): status frames this
+ * boot may send before its reservation lands (< TX_CTR_BLOCK, so that the
+ * reservation covers them). */
+#define OWN_BOOT_WINDOW         16ul
+/* The boot announcement: a status frame (reason BOOT, its floor) as soon
+ * as the boot window is open, so that the transmitter continues above the
+ * floor at once, whatever its poll schedule; CSMA-CA and the ACK, again
+ * after BOOT_ANNOUNCE_RETRY_MS when it got no ACK. */
+#define BOOT_ANNOUNCE_TRIES     5u
+#define BOOT_ANNOUNCE_RETRY_MS  10u
+#define TRAC_SUCCESS_CODE       0u
 #define US_PER_MS               1000u
 
 enum wheel { WHEEL_FL = 0, WHEEL_FR = 1, WHEEL_RL = 2, WHEEL_RR = 3 };
@@ -66,6 +77,10 @@ static uint8_t self_ext[RADIO_EXT_ADDR_BYTES];
 static struct rim_logic logic;
 static struct ectr own_ctr;         /* counter of this rim's status frames */
 static uint32_t own_next;
+static uint32_t own_boot_top;       /* own counters this boot's mark covers: < this */
+static uint8_t announce_tries;      /* boot announcements left */
+static bool announce_tx;            /* the announcement is on air */
+static uint32_t announce_at_ms;
 static uint8_t mac_seq;
 static bool fired;
 static uint8_t fired_event;
@@ -142,12 +157,18 @@ static uint8_t valve_byte(void)
 /* A poll reply goes out at once, without CSMA-CA and without ACK: the
  * transmitter has left the air to this rim and the next poll is the retry.
  * A confirmation uses CSMA-CA, the ACK and the retries. */
+static uint32_t own_ceiling(void)
+{
+    uint32_t top = rim_logic_window_open(&logic) ? own_boot_top : 0u;
+    return own_ctr.committed > top ? own_ctr.committed : top;
+}
+
 static bool send_status(uint8_t reason, bool poll_reply)
 {
     uint8_t psdu[F154_MAX_PSDU_BYTES];
     uint8_t payload[RADIO_STATUS_BYTES];
 
-    if (!radio_ok || !cfg_ok || tx_busy || own_next >= own_ctr.committed) {
+    if (!radio_ok || !cfg_ok || tx_busy || own_next >= own_ceiling()) {
         return false;               /* own counter not reserved yet: never reuse a nonce */
     }
     struct trx_filtered filt;
@@ -216,6 +237,9 @@ static void on_frame(const uint8_t *psdu, uint8_t len, bool crc_ok)
 
     if (a == RIM_POLLED) {
         if (send_status(reply_reason, true)) {
+            if (reply_reason == RADIO_STATUS_BOOT) {
+                announce_tries = 0;     /* the transmitter has our floor */
+            }
             reply_reason = RADIO_STATUS_PERIODIC;
         }
         return;
@@ -356,9 +380,21 @@ static void config_load(void)
     if (ectr_load(&own_ctr, vcfg_ctr_b_addr()) == ECTR_CORRUPT) {
         own_ctr.committed = 0;      /* status frames off; triggers unaffected */
     }
-    /* Everything below the ceiling may have been used before the reset; 0
-     * is never accepted (the transmitter needs counter > highest = 0). */
-    own_next = own_ctr.committed ? own_ctr.committed : 1u;
+    /* Everything below the ceiling, and the windows of the boot marks
+     * found, may have been used before the reset; 0 is never accepted (the
+     * transmitter needs counter > highest = 0). */
+    own_next = (own_ctr.committed ? own_ctr.committed : 1u)
+               + (uint32_t)logic.boot_marks * OWN_BOOT_WINDOW;
+    if (own_ctr.valid) {
+        own_boot_top = own_next + OWN_BOOT_WINDOW;
+        logic.own_covered = false;
+    } else {
+        own_boot_top = 0u;          /* corrupt store: status frames off */
+        logic.own_covered = true;
+    }
+    announce_tries = BOOT_ANNOUNCE_TRIES;
+    /* in the wheel's slot: four rims powered up together do not collide */
+    announce_at_ms = tick_now_ms() + (uint32_t)wheel * CONFIRM_SLOT_MS;
     uart_puts("cfg ok short=0x00");
     uart_put_hex8((uint8_t)(RADIO_RIM_SHORT_BASE + wheel));
     uart_puts(valve_is_burst_disc() ? " valve=burst-disc" : " valve=solenoid");
@@ -408,6 +444,14 @@ int main(void)
             if (trx_tx_done(&trac)) {
                 tx_busy = false;
                 (void)trx_rx_aack_on();
+                if (announce_tx) {
+                    announce_tx = false;
+                    if (trac == TRAC_SUCCESS_CODE) {
+                        announce_tries = 0;     /* the transmitter has it */
+                    } else {
+                        announce_at_ms = tick_now_ms() + BOOT_ANNOUNCE_RETRY_MS;
+                    }
+                }
             }
         }
         if (ev & EVENT_TICK) {
@@ -423,14 +467,23 @@ int main(void)
             }
             jam_tick(now);
             /* The EEPROM's users by urgency: the valve latch, the replay
-             * floor (the rim is deaf to new counters until it lands after a
+             * floor and its boot mark (the rim is deaf to new counters until the mark lands after a
              * boot), then the rim's own counter. */
             (void)valve_latch_poll();
             if (cfg_ok) {
                 rim_logic_poll(&logic);
-                if (!logic.ctr.writing) {
+                if (rim_logic_eeprom_idle(&logic)) {
                     (void)ectr_poll(&own_ctr);
                     (void)ectr_keep_ahead(&own_ctr, own_next, TX_CTR_LOW_WATER, TX_CTR_BLOCK);
+                }
+                if (!logic.own_covered && !own_ctr.writing && own_ctr.committed >= own_boot_top) {
+                    logic.own_covered = true;   /* the marks may go */
+                }
+                if (announce_tries && !announce_tx && !tx_busy && !confirm_pending
+                    && rim_logic_window_open(&logic) && tick_reached(now, announce_at_ms)
+                    && send_status(RADIO_STATUS_BOOT, false)) {
+                    announce_tries--;
+                    announce_tx = true;
                 }
             }
             if (confirm_pending && tick_reached(now, confirm_at_ms)

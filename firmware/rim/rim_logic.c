@@ -6,6 +6,20 @@
 
 #define U8_SATURATED    0xFFu
 
+enum mark_step {
+    MARK_NONE = 0,      /* no mark this boot (all used, or the store is corrupt) */
+    MARK_WRITE,         /* to be programmed when the EEPROM is free */
+    MARK_WAIT,          /* programming */
+    MARK_OPEN,          /* landed: the boot window is open */
+    MARK_ERASE,         /* the reservation covers the window: erasing the marks */
+    MARK_DONE,
+};
+
+static uint32_t add_sat(uint32_t a, uint32_t b)
+{
+    return a > ECTR_VALUE_MAX - b ? ECTR_VALUE_MAX : a + b;
+}
+
 void rim_logic_init(struct rim_logic *r, const struct vehicle_cfg *cfg, uint8_t wheel,
                     uint16_t ctr_area)
 {
@@ -19,8 +33,20 @@ void rim_logic_init(struct rim_logic *r, const struct vehicle_cfg *cfg, uint8_t 
 
     r->load = ectr_load(&r->ctr, ctr_area);
     r->rx.counter_valid = r->load != ECTR_CORRUPT;
-    r->rx.highest = r->ctr.committed;
-    r->rx.ceiling = r->ctr.committed;
+    r->boot_marks = 0;
+    for (uint8_t i = 0; i < RIM_BOOT_MARKS; i++) {
+        if (ee_port_read((uint16_t)(RIM_BOOT_MARK_EE_ADDR + i)) != RIM_BOOT_MARK_ERASED) {
+            r->boot_marks++;
+        }
+    }
+    r->window_top = 0;
+    r->erase_index = 0;
+    r->own_covered = true;
+    r->mark_step = (r->rx.counter_valid && r->boot_marks < RIM_BOOT_MARKS) ? MARK_WRITE : MARK_NONE;
+    /* Everything the epochs since the reservation accepted lies at or below
+     * C + m x window. */
+    r->rx.highest = add_sat(r->ctr.committed, (uint32_t)r->boot_marks * RIM_BOOT_WINDOW);
+    r->rx.ceiling = r->rx.highest;
     r->rx.wanted = 0;
     for (uint8_t i = 0; i < RV_COUNT; i++) {
         r->rej[i] = 0;
@@ -48,9 +74,7 @@ enum rim_action rim_logic_frame(struct rim_logic *r, const uint8_t *psdu, uint8_
     uint8_t disarm_mask = 0;
     bool disarm = v == RV_OK && !poll && !trigger
                   && radio_disarm_decode(rx.payload, rx.f.payload_len, &disarm_mask);
-    bool sync = v == RV_OK && !trigger && rx.f.dst == F154_BROADCAST_ADDR
-                && rx.f.payload_len == RADIO_SYNC_BYTES && rx.payload[0] == RADIO_PT_SYNC;
-    if (v == RV_OK && !poll && !trigger && !disarm && !sync) {
+    if (v == RV_OK && !poll && !trigger && !disarm) {
         v = RV_BAD_PAYLOAD;     /* authentic, so its counter stays consumed */
     }
     *verdict = v;
@@ -83,17 +107,81 @@ enum rim_action rim_logic_frame(struct rim_logic *r, const uint8_t *psdu, uint8_
         if (disarm && (disarm_mask & (1u << r->wheel))) {
             return RIM_DISARM;
         }
-        return RIM_NONE;        /* a sync: its counter is the message */
+        return RIM_NONE;        /* a disarm for other wheels */
     }
     return (trig->wheel_mask & (1u << r->wheel)) ? RIM_FIRE : RIM_NONE;
 }
 
+static uint16_t mark_addr(uint8_t i)
+{
+    return (uint16_t)(RIM_BOOT_MARK_EE_ADDR + i);
+}
+
 void rim_logic_poll(struct rim_logic *r)
 {
+    if (r->mark_step == MARK_WRITE) {
+        if (ee_port_busy()) {
+            return;
+        }
+        /* the first erased byte (a torn one counts as used) */
+        uint8_t i = 0;
+        while (i < RIM_BOOT_MARKS && ee_port_read(mark_addr(i)) != RIM_BOOT_MARK_ERASED) {
+            i++;
+        }
+        if (i == RIM_BOOT_MARKS) {
+            r->mark_step = MARK_NONE;
+        } else {
+            ee_port_write(mark_addr(i), RIM_BOOT_MARK_SET);
+            r->mark_step = MARK_WAIT;
+            return;
+        }
+    }
+    if (r->mark_step == MARK_WAIT) {
+        if (ee_port_busy()) {
+            return;
+        }
+        r->window_top = add_sat(r->rx.ceiling, RIM_BOOT_WINDOW);
+        r->mark_step = MARK_OPEN;
+    }
     uint32_t live = r->rx.wanted > r->rx.highest ? r->rx.wanted : r->rx.highest;
-    (void)ectr_poll(&r->ctr);
-    (void)ectr_keep_ahead(&r->ctr, live, RIM_RX_LOW_WATER, RIM_RX_BLOCK);
-    r->rx.ceiling = r->ctr.committed;   /* only what is persisted */
+    if (r->mark_step != MARK_ERASE) {
+        (void)ectr_poll(&r->ctr);
+        (void)ectr_keep_ahead(&r->ctr, live, RIM_RX_LOW_WATER, RIM_RX_BLOCK);
+    }
+    /* only what is persisted: the reservation, or the window of this boot's mark */
+    r->rx.ceiling = r->ctr.committed > r->window_top ? r->ctr.committed : r->window_top;
+    if (r->mark_step == MARK_OPEN && r->ctr.committed >= r->window_top && !r->ctr.writing
+        && r->own_covered) {
+        r->mark_step = MARK_ERASE;      /* the reservation covers this epoch now */
+        r->erase_index = 0;
+    }
+    if (r->mark_step == MARK_NONE && r->ctr.committed > r->rx.highest && r->boot_marks
+        && !r->ctr.writing && r->own_covered) {
+        r->mark_step = MARK_ERASE;      /* all marks were used: free them again */
+        r->erase_index = 0;
+    }
+    if (r->mark_step == MARK_ERASE && !ee_port_busy()) {
+        while (r->erase_index < RIM_BOOT_MARKS
+               && ee_port_read(mark_addr(r->erase_index)) == RIM_BOOT_MARK_ERASED) {
+            r->erase_index++;
+        }
+        if (r->erase_index == RIM_BOOT_MARKS) {
+            r->mark_step = MARK_DONE;
+        } else {
+            ee_port_write(mark_addr(r->erase_index), RIM_BOOT_MARK_ERASED);
+        }
+    }
+}
+
+bool rim_logic_window_open(const struct rim_logic *r)
+{
+    return r->mark_step >= MARK_OPEN;
+}
+
+bool rim_logic_eeprom_idle(const struct rim_logic *r)
+{
+    return (r->mark_step == MARK_NONE || r->mark_step == MARK_OPEN || r->mark_step == MARK_DONE)
+           && !r->ctr.writing;
 }
 
 static uint8_t sat8(uint16_t v)

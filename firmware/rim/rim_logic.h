@@ -12,8 +12,9 @@
  * EEPROM (3.4 ms a byte, 8 bytes); an authentic frame beyond C (a counter
  * jump larger than the reservation) is refused and moves C, and the
  * transmitter's retry gets through once the write has landed. The same
- * holds right after boot: the rim is deaf to new counters until its first
- * reservation (~27 ms) is written. The transmitter learns H from the status
+ * holds right after boot: the rim is deaf to new counters until its boot
+ * mark (3.4 ms, below) is written, and beyond the mark's window until its
+ * first reservation (~32 ms) is. The transmitter learns H from the status
  * frames (rx_floor) and continues above it; its own reservation block
  * (256) is smaller than RIM_RX_LOW_WATER, so a transmitter reset does not
  * jump beyond a rim's ceiling.
@@ -30,6 +31,22 @@
 
 #define RIM_RX_BLOCK            RADIO_RX_RESERVE_BLOCK  /* counters reserved per EEPROM update */
 #define RIM_RX_LOW_WATER        2048ul  /* renew when H is this close to C */
+/* Boot marks (issue 13: triggerable a few ms after a reboot). At boot the
+ * rim programs one erased byte of the mark area (3.4 ms) and may then accept
+ * the RIM_BOOT_WINDOW counters above its boot floor F = C + m x
+ * RIM_BOOT_WINDOW (m = marks found at boot), long before its reservation
+ * record (8 bytes, ~32 ms) lands; once the reservation covers F + the
+ * window, the marks are erased again. The next boot finds this boot's mark,
+ * so its floor lies above everything this epoch accepted: no counter is
+ * accepted twice, whatever the power does (a torn mark or erase leaves a
+ * byte other than 0xFF: it counts, and only raises the floor). With all
+ * marks used (16 boots, each cut within ~35 ms) the rim falls back to
+ * waiting for its reservation. */
+#define RIM_BOOT_MARK_EE_ADDR   0x070u  /* EEPROM map: docs/radio_protocol.md 7 */
+#define RIM_BOOT_MARKS          16u
+#define RIM_BOOT_WINDOW         64ul
+#define RIM_BOOT_MARK_ERASED    0xFFu
+#define RIM_BOOT_MARK_SET       0x00u
 #define RIM_REJ_SATURATED       0xFFFFu
 
 enum rim_action {
@@ -49,6 +66,12 @@ struct rim_logic {
     uint16_t rej[RV_COUNT];
     uint8_t last_reject;
     uint16_t accepted;
+    uint8_t boot_marks;     /* marks found at boot (m) */
+    uint8_t mark_step;      /* see rim_logic.c */
+    uint8_t erase_index;
+    uint32_t window_top;    /* F + RIM_BOOT_WINDOW once the mark landed, else 0 */
+    bool own_covered;       /* the caller's own counter has persisted its boot window
+                             * (the marks serve it too); true if it has none */
 };
 
 void rim_logic_init(struct rim_logic *r, const struct vehicle_cfg *cfg, uint8_t wheel,
@@ -62,8 +85,16 @@ enum rim_action rim_logic_frame(struct rim_logic *r, const uint8_t *psdu, uint8_
                                 bool crc_ok, struct radio_trigger *trig,
                                 enum radio_verdict *verdict);
 
-/* Background work: the EEPROM reservation. Call every main-loop pass. */
+/* Background work: the boot mark, the EEPROM reservation, the marks' erase.
+ * Call every main-loop pass. */
 void rim_logic_poll(struct rim_logic *r);
+
+/* The boot mark has landed: the boot window is open (for the caller's own
+ * counter too). */
+bool rim_logic_window_open(const struct rim_logic *r);
+/* Neither the mark, the reservation nor the erase uses the EEPROM: the
+ * caller's own counter store may write. */
+bool rim_logic_eeprom_idle(const struct rim_logic *r);
 
 /* Status-frame counters (saturating u8) for the four reject classes. */
 uint8_t rim_logic_rej_class(const struct rim_logic *r, uint8_t cls);

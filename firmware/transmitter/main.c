@@ -127,8 +127,14 @@ static uint8_t unicast_tries[TL_WHEELS];
 static uint32_t dlv_first_ctr;      /* next_counter at the TRIGGER */
 static bool dlv_jumped;             /* the counter jumped past any rebooted rim's floor */
 static bool dlv_close;              /* the gateway closed the window */
-static bool sync_due;               /* the counter jumped: tell every rim (RADIO_PT_SYNC) */
-static bool sync_tx;                /* the sync frame is on air */
+/* Two counter lanes (docs/radio_protocol.md 4): a rim that rebooted has its
+ * floor up to a reservation block above our counter; frames for it take
+ * counters above its floor from an upper lane, so that the others never see
+ * a counter beyond their ceilings; the normal lane skips the upper one's
+ * range when it gets there, and the lanes merge. */
+static uint32_t rim_floor[RADIO_WHEELS];    /* the highest floor each rim told us */
+static uint32_t hi_lo;              /* the upper lane in use: [hi_lo, hi_next), none if 0 */
+static uint32_t hi_next;
 
 /* Jamming (radio_proto.h RADIO_JAM_*): the channel the rims are believed to
  * listen on, and the one the radio is tuned to (a unicast retry may go to
@@ -150,8 +156,8 @@ static uint32_t polls_answered;
 /* The burst sealed ahead by a PREPARE (counters already taken). */
 static bool prep_valid;
 static uint8_t prep_event;
+static uint32_t prep_first_ctr;     /* the lowest counter of the sealed copies */
 static uint8_t prep_mask;
-static uint32_t prep_first_ctr;
 static uint32_t prep_until_ms;
 static uint8_t prep_len[TX_BURST_COPIES];
 static uint8_t prep_psdu[TX_BURST_COPIES][F154_MAX_PSDU_BYTES];
@@ -212,17 +218,58 @@ static void tune(uint8_t ch)
     }
 }
 
-static uint32_t take_counter(void)
+/* The rims of mask whose floor lies at or above the normal lane. */
+static uint8_t upper_rims(uint8_t mask)
 {
-    uint32_t c = next_counter++;
+    uint8_t up = 0;
+    for (uint8_t w = 0; w < RADIO_WHEELS; w++) {
+        if ((mask & (1u << w)) && rim_floor[w] >= next_counter) {
+            up |= (uint8_t)(1u << w);
+        }
+    }
+    return up;
+}
+
+/* A fresh counter above the floor of every rim in mask. */
+static uint32_t take_counter(uint8_t mask)
+{
+    uint32_t need = 0;
+    for (uint8_t w = 0; w < RADIO_WHEELS; w++) {
+        if ((mask & (1u << w)) && rim_floor[w] >= need) {
+            need = rim_floor[w] + 1u;
+        }
+    }
+    uint32_t c;
+    if (next_counter >= need) {
+        c = next_counter++;
+        if (hi_next && next_counter >= hi_lo) {
+            next_counter = hi_next;         /* past the upper lane's range: merged */
+            hi_lo = 0;
+            hi_next = 0;
+        }
+    } else {
+        if (!hi_next) {
+            hi_lo = need;
+            hi_next = need;
+        } else if (hi_next < need) {
+            hi_next = need;                 /* the gap stays unused */
+        }
+        c = hi_next++;
+    }
     if (c >= tx_ctr.committed) {
         tx_unreserved++;            /* availability first; see radio_protocol.md */
     }
     return c;
 }
 
+/* The highest counter taken so far (what the reservation must cover). */
+static uint32_t counter_top(void)
+{
+    return hi_next > next_counter ? hi_next : next_counter;
+}
+
 static uint8_t seal_trigger(uint8_t *psdu, uint16_t dst, bool unicast, uint8_t event,
-                            uint8_t mask, uint8_t copy_index)
+                            uint8_t mask, uint8_t copy_index, uint8_t ctr_mask)
 {
     uint8_t payload[RADIO_TRIGGER_BYTES];
     struct radio_trigger t = {
@@ -231,8 +278,20 @@ static uint8_t seal_trigger(uint8_t *psdu, uint16_t dst, bool unicast, uint8_t e
     };
     struct f154_tx h = { .ack_request = unicast, .seq = mac_seq++, .pan = vcfg_pan(&cfg),
                          .dst = dst, .src = RADIO_TX_SHORT_ADDR, .sec_level = RADIO_SEC_LEVEL,
-                         .frame_counter = take_counter() };
+                         .frame_counter = take_counter(ctr_mask) };
     return radio_seal(psdu, &h, payload, radio_trigger_encode(payload, &t), self_ext);
+}
+
+/* The counters of a burst's copies: every copy for all of mask, unless some
+ * of its rims need the upper lane: then copy 1 is theirs and copies 0 and 2
+ * the others' (the others' first copy keeps its time). */
+static uint8_t copy_ctr_mask(uint8_t mask, uint8_t copy_index)
+{
+    uint8_t up = upper_rims(mask);
+    if (up == 0u || up == mask) {
+        return mask;
+    }
+    return copy_index == 1u ? up : (uint8_t)(mask & (uint8_t)~up);
 }
 
 /* Seal the first `copies` frames of the burst now, so that the TRIGGER only
@@ -254,7 +313,8 @@ static void prepare(uint8_t event, uint8_t mask, uint8_t copies)
         prep_len[i] = 0;
     }
     for (uint8_t i = 0; i < copies && i < TX_BURST_COPIES; i++) {
-        prep_len[i] = seal_trigger(prep_psdu[i], F154_BROADCAST_ADDR, false, event, mask, i);
+        prep_len[i] = seal_trigger(prep_psdu[i], F154_BROADCAST_ADDR, false, event, mask, i,
+                                   copy_ctr_mask(mask, i));
         if (prep_len[i] == 0u) {
             return;
         }
@@ -277,7 +337,9 @@ static bool send_trigger(uint16_t dst, bool unicast)
         psdu = prep_psdu[burst_index];
         n = prep_len[burst_index];
     } else {
-        n = seal_trigger(fresh, dst, unicast, dlv.event, mask, burst_index);
+        n = seal_trigger(fresh, dst, unicast, dlv.event, mask, burst_index,
+                         unicast ? (uint8_t)(1u << (dst - RADIO_RIM_SHORT_BASE))
+                                 : copy_ctr_mask(mask, burst_index));
     }
     if (n == 0u) {
         return false;
@@ -315,7 +377,7 @@ static void dlv_finish_if_done(void)
 static void burst_start(void)
 {
     go_pending = false;
-    tune(radio_jam_channel(&jam));
+    tune(jam.on_alt ? radio_alt_channel(jam.primary) : jam.primary);
     if (!send_trigger(F154_BROADCAST_ADDR, false)) {
         prep_valid = false;
         dlv_set_state(TL_DLV_CONFIRM);
@@ -349,21 +411,21 @@ static void dlv_start(uint8_t seq, uint8_t event, uint8_t mask, uint16_t t0)
     dlv_start_ms = tick_now_ms();
     burst_index = 0;
     unicast_wheel = 0;
+    dlv_first_ctr = counter_top();
+    dlv_set_state(TL_DLV_BURST);
+    if (poll_active) {
+        /* The polled rim is about to answer: seal the burst while it does. */
+        prepare(event, mask, 1u);
+        go_pending = true;
+    } else {
+        burst_start();
+    }
+    /* after the first copy has started: its time counts */
     for (uint8_t w = 0; w < TL_WHEELS; w++) {
         unicast_tries[w] = 0;
     }
-    dlv_first_ctr = next_counter;
     dlv_jumped = false;
     dlv_close = false;
-    dlv_set_state(TL_DLV_BURST);
-    if (poll_active || sync_tx) {
-        /* The polled rim is about to answer (or our sync is on air): seal
-         * the burst while it does. */
-        prepare(event, mask, 1u);
-        go_pending = true;
-        return;
-    }
-    burst_start();
 }
 
 static void dlv_next_unicast(void)
@@ -384,16 +446,15 @@ static void dlv_next_unicast(void)
                  * (<= dlv_first_ctr). Not on a missing ACK (out of reach,
                  * jammed): the jump would push the counter past the other
                  * rims' ceilings for nothing. */
-                uint32_t past = dlv_first_ctr + RADIO_RX_RESERVE_BLOCK + 1u;
-                if (next_counter < past) {
-                    next_counter = past;
+                uint32_t past = dlv_first_ctr + RADIO_RX_RESERVE_BLOCK;
+                if (rim_floor[w] < past) {
+                    rim_floor[w] = past;    /* its frames from the upper lane */
                 }
                 dlv_jumped = true;
-                sync_due = true;
                 uart_puts("resync wheel=");
                 uart_put_u32(w);
-                uart_puts(" counter=");
-                uart_put_u32(next_counter);
+                uart_puts(" floor>=");
+                uart_put_u32(rim_floor[w]);
                 uart_putc('\n');
             }
             /* Every third attempt to a rim on the other channel: it may
@@ -439,7 +500,7 @@ static void send_poll(uint32_t now)
     uint16_t dst = (uint16_t)(RADIO_RIM_SHORT_BASE + poll_wheel);
     struct f154_tx h = { .ack_request = false, .seq = mac_seq++, .pan = vcfg_pan(&cfg),
                          .dst = dst, .src = RADIO_TX_SHORT_ADDR, .sec_level = RADIO_SEC_LEVEL,
-                         .frame_counter = take_counter() };
+                         .frame_counter = take_counter((uint8_t)(1u << poll_wheel)) };
     uint8_t n = radio_seal(psdu, &h, payload, radio_poll_encode(payload, poll_wheel), self_ext);
     if (n == 0u || !trx_tx_aret_on(TRX_RETRIES_NONE, TRX_CSMA_OFF)) {
         (void)trx_rx_aack_on();
@@ -499,28 +560,6 @@ static void jam_tick(uint32_t now)
     }
 }
 
-/* One broadcast with the current counter (no ACK, no CSMA: we own the air). */
-static void send_sync(void)
-{
-    uint8_t psdu[F154_MAX_PSDU_BYTES];
-    const uint8_t payload[RADIO_SYNC_BYTES] = { RADIO_PT_SYNC };
-    struct f154_tx h = { .ack_request = false, .seq = mac_seq++, .pan = vcfg_pan(&cfg),
-                         .dst = F154_BROADCAST_ADDR, .src = RADIO_TX_SHORT_ADDR,
-                         .sec_level = RADIO_SEC_LEVEL, .frame_counter = take_counter() };
-    uint8_t n = radio_seal(psdu, &h, payload, RADIO_SYNC_BYTES, self_ext);
-    sync_due = false;
-    if (n == 0u || !trx_tx_aret_on(TRX_RETRIES_NONE, TRX_CSMA_OFF)) {
-        (void)trx_rx_aack_on();
-        return;
-    }
-    trx_tx_start(psdu, n);
-    tx_busy = true;
-    sync_tx = true;
-    uart_puts("sync counter=");
-    uart_put_u32(h.frame_counter);
-    uart_putc('\n');
-}
-
 /* Idle air: poll the next rim, unless a trigger may come (PREPARE) or is on. */
 static void poll_tick(uint32_t now)
 {
@@ -542,10 +581,6 @@ static void poll_tick(uint32_t now)
     if (poll_active || tx_busy || delivering || prep_valid || !radio_ok || !cfg_ok) {
         return;
     }
-    if (sync_due) {
-        send_sync();
-        return;
-    }
     if (!tick_reached(now, next_poll_ms)) {
         return;
     }
@@ -557,13 +592,9 @@ static void poll_tick(uint32_t now)
 static void on_tx_end(uint8_t trac)
 {
     tx_busy = false;
-    if (poll_tx || sync_tx) {
+    if (poll_tx) {
         poll_tx = false;
-        sync_tx = false;
-        (void)trx_rx_aack_on();     /* a poll's reply comes within ~2 ms; a trigger waits for it */
-        if (go_pending && !poll_active) {
-            burst_start();          /* a TRIGGER came while the sync was on air */
-        }
+        (void)trx_rx_aack_on();     /* the reply comes within ~2 ms; a trigger waits for it */
         return;
     }
     dlv.frames++;
@@ -652,25 +683,28 @@ static void on_rx(const uint8_t *psdu, uint8_t len, bool crc_ok)
     r->st = st;
     r->seen = true;
     r->last_ms = tick_now_ms();
-    /* Stay above every rim's replay floor (it moves ahead at a rim reset). */
-    if (st.rx_floor >= next_counter && st.rx_floor < RADIO_COUNTER_EXHAUSTED - 1u) {
-        next_counter = st.rx_floor + 1u;
-        sync_due = true;            /* the other rims' ceilings may lie below it now */
-    }
-    if (prep_valid && st.rx_floor >= prep_first_ctr && dlv.state != TL_DLV_BURST) {
-        prep_valid = false;         /* that rim would refuse the sealed copies */
+    /* Stay above each rim's replay floor (it moves ahead at a rim reset): its
+     * frames take counters above it (take_counter, the upper lane). */
+    if (st.rx_floor > rim_floor[w] && st.rx_floor < RADIO_COUNTER_EXHAUSTED - 1u) {
+        rim_floor[w] = st.rx_floor;     /* its frames stay above it (take_counter) */
+        if (prep_valid && (prep_mask & (1u << w)) && st.rx_floor >= prep_first_ctr
+            && dlv.state != TL_DLV_BURST) {
+            prep_valid = false;         /* it might refuse the sealed copies */
+        }
     }
     if (poll_active && !poll_tx && w == poll_wheel) {
         polls_answered++;
         poll_done();
     }
-    if (st.reason == RADIO_STATUS_REJECT && dlv.state == TL_DLV_CONFIRM
-        && (dlv.requested & (1u << w)) && !(dlv.confirmed & (1u << w))
-        && tick_reached(tick_now_ms(), dlv_start_ms + CONFIRM_WINDOW_MS)) {
-        /* It refused a stale trigger and told its floor (next_counter is past
-         * it now): that rim next, at once. */
+    if ((st.reason == RADIO_STATUS_REJECT || st.reason == RADIO_STATUS_BOOT)
+        && (dlv.state == TL_DLV_CONFIRM || dlv.state == TL_DLV_UNICAST)
+        && (dlv.requested & (1u << w)) && !(dlv.confirmed & (1u << w))) {
+        /* It refused a stale trigger, or has just booted, and told its floor
+         * (its frames come from above it now): that rim next, at once. */
         unicast_wheel = w;
-        dlv_deadline_ms = tick_now_ms();
+        if (dlv.state == TL_DLV_CONFIRM) {
+            dlv_deadline_ms = tick_now_ms();    /* CSMA-CA keeps it off the others' slots */
+        }
     }
     if (dlv.cmd_status == TL_ST_ACCEPTED && (st.valve & RADIO_FLAG_FIRED)
         && st.event == dlv.event && (dlv.requested & (1u << w))
@@ -894,7 +928,7 @@ int main(void)
             }
             if (cfg_ok) {
                 (void)ectr_poll(&tx_ctr);
-                (void)ectr_keep_ahead(&tx_ctr, next_counter, TX_CTR_LOW_WATER, TX_CTR_BLOCK);
+                (void)ectr_keep_ahead(&tx_ctr, counter_top(), TX_CTR_LOW_WATER, TX_CTR_BLOCK);
             }
         }
         if (dlv_dirty) {

@@ -67,6 +67,7 @@ void h_ee_read_raw(uint16_t a, uint8_t *p, uint16_t n) { memcpy(p, &ee[a], n); }
 void h_ee_set_busy_polls(unsigned n) { ee_busy_polls = n; }
 /* cut after n byte writes; torn < 0: the hit byte keeps its old value */
 void h_ee_set_cut(long n, int torn) { ee_cut_after = n; ee_torn_value = torn; ee_dead = false; }
+bool h_ee_dead(void) { return ee_dead; }   /* the cut has happened: the chip is off */
 void h_ee_power_on(void) { ee_cut_after = EE_NO_CUT; ee_dead = false; ee_busy_left = 0; ee_writes = 0; }
 long h_ee_writes(void) { return ee_writes; }
 

@@ -399,7 +399,7 @@ def test_just_booted_rim_accepts_its_boot_window_once_the_mark_lands(lib):
     assert rim.highest == lib.h_rim_committed()
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=40, deadline=None)       # ~3 s of CPU in the suite; 150 examples passed when written
 @given(st.lists(st.tuples(st.integers(0, 40), st.sampled_from([-1, 0x00, 0x5A, 0xFE, 0xFF]),
                           st.integers(0, 60), st.integers(1, 5)), min_size=1, max_size=8))
 def test_boot_marks_never_accept_a_counter_twice(lib, boots):

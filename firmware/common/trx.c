@@ -30,12 +30,11 @@ static volatile bool frame_open;
 static volatile bool frame_ami;
 static volatile uint16_t filt_addr;
 static volatile uint16_t filt_fcs;
-/* The frame just received asked for an ACK: the radio sends it 192 us after
- * the frame (aTurnaroundTime) and stays BUSY_RX_AACK until it is out
- * (datasheet 8266 9.4.2.4.2, Figure 9-11). A state change meanwhile must
- * wait: on the bench a PLL_ON then put the next frame on air over the ACK. */
-static volatile bool ack_due;
-#define FCF0_ACK_REQUEST        0x20u
+/* After a frame that asked for an ACK the radio sends it 192 us later
+ * (aTurnaroundTime) and stays BUSY_RX_AACK until it is out (datasheet 8266
+ * 9.4.2.4.2, Figure 9-11): BUSY_RX_AACK with no frame open (its RX_END has
+ * come, no new RX_START) is that ACK, and a state change meanwhile must wait
+ * (on the bench a PLL_ON then put the next frame on air over the ACK). */
 #define BUSY_RX_AACK_STATE      0x11u
 
 uint8_t trx_state(void)
@@ -102,10 +101,9 @@ bool trx_rx_aack_on(void)
 
 bool trx_tx_aret_on(uint8_t frame_retries, uint8_t csma_retries)
 {
-    for (uint16_t i = 0; ack_due && i < TRX_STATE_POLLS_MAX && trx_state() == BUSY_RX_AACK_STATE; i++) {
+    for (uint16_t i = 0; i < TRX_STATE_POLLS_MAX && !frame_open && trx_state() == BUSY_RX_AACK_STATE; i++) {
         /* the automatic ACK is on its way (<= 0.55 ms) */
     }
-    ack_due = false;
     if (trx_state() != PLL_ON && !trx_goto(CMD_PLL_ON, PLL_ON)) {
         return false;
     }
@@ -223,7 +221,6 @@ ISR(TRX24_XAH_AMI_vect)
 ISR(TRX24_RX_END_vect)
 {
     frame_open = false;
-    ack_due = (TRXFBST & FCF0_ACK_REQUEST) != 0;
     rx_pending = true;
     event_post_from_isr(EVENT_TRX_RX);
 }

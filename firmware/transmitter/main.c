@@ -377,7 +377,6 @@ static void dlv_finish_if_done(void)
 static void burst_start(void)
 {
     go_pending = false;
-    tune(jam.on_alt ? radio_alt_channel(jam.primary) : jam.primary);
     if (!send_trigger(F154_BROADCAST_ADDR, false)) {
         prep_valid = false;
         dlv_set_state(TL_DLV_CONFIRM);
@@ -411,7 +410,6 @@ static void dlv_start(uint8_t seq, uint8_t event, uint8_t mask, uint16_t t0)
     dlv_start_ms = tick_now_ms();
     burst_index = 0;
     unicast_wheel = 0;
-    dlv_first_ctr = counter_top();
     dlv_set_state(TL_DLV_BURST);
     if (poll_active) {
         /* The polled rim is about to answer: seal the burst while it does. */
@@ -420,7 +418,9 @@ static void dlv_start(uint8_t seq, uint8_t event, uint8_t mask, uint16_t t0)
     } else {
         burst_start();
     }
-    /* after the first copy has started: its time counts */
+    /* after the first copy has started: its time counts. The counter now
+     * bounds every counter a rim saw before the TRIGGER (the resync jump). */
+    dlv_first_ctr = counter_top();
     for (uint8_t w = 0; w < TL_WHEELS; w++) {
         unicast_tries[w] = 0;
     }
@@ -551,6 +551,7 @@ static void jam_tick(uint32_t now)
             prep_valid = false;
             burst_index = 0;
             dlv_set_state(TL_DLV_BURST);
+            tune(radio_alt_channel(jam.primary));
             burst_start();
         }
         return;                     /* the delivery picks its channels */

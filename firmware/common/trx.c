@@ -101,10 +101,11 @@ bool trx_rx_aack_on(void)
 
 bool trx_tx_aret_on(uint8_t frame_retries, uint8_t csma_retries)
 {
-    for (uint16_t i = 0; i < TRX_STATE_POLLS_MAX && !frame_open && trx_state() == BUSY_RX_AACK_STATE; i++) {
-        /* the automatic ACK is on its way (<= 0.55 ms) */
+    uint8_t st = trx_state();
+    for (uint16_t i = 0; st == BUSY_RX_AACK_STATE && !frame_open && i < TRX_STATE_POLLS_MAX; i++) {
+        st = trx_state();       /* the automatic ACK is on its way (<= 0.55 ms) */
     }
-    if (trx_state() != PLL_ON && !trx_goto(CMD_PLL_ON, PLL_ON)) {
+    if (st != PLL_ON && !trx_goto(CMD_PLL_ON, PLL_ON)) {
         return false;
     }
     XAH_CTRL_0 = (uint8_t)((frame_retries << MAX_FRAME_RETRIES_SHIFT)

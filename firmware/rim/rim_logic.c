@@ -70,12 +70,13 @@ enum rim_action rim_logic_frame(struct rim_logic *r, const uint8_t *psdu, uint8_
                 && radio_poll_decode(&psdu[rx.f.payload_off], rx.f.payload_len, &polled_wheel)
                 && polled_wheel == r->wheel;
     /* The trigger first: the valve edge waits for nothing else. */
-    bool trigger = v == RV_OK && !poll && radio_trigger_decode(rx.payload, rx.f.payload_len, trig);
     uint8_t disarm_mask = 0;
-    bool disarm = v == RV_OK && !poll && !trigger
-                  && radio_disarm_decode(rx.payload, rx.f.payload_len, &disarm_mask);
-    if (v == RV_OK && !poll && !trigger && !disarm) {
-        v = RV_BAD_PAYLOAD;     /* authentic, so its counter stays consumed */
+    bool disarm = false;
+    if (v == RV_OK && !poll && !radio_trigger_decode(rx.payload, rx.f.payload_len, trig)) {
+        disarm = radio_disarm_decode(rx.payload, rx.f.payload_len, &disarm_mask);
+        if (!disarm) {
+            v = RV_BAD_PAYLOAD; /* authentic, so its counter stays consumed */
+        }
     }
     *verdict = v;
     if (v != RV_OK) {
@@ -103,11 +104,8 @@ enum rim_action rim_logic_frame(struct rim_logic *r, const uint8_t *psdu, uint8_
     if (poll) {
         return RIM_POLLED;
     }
-    if (!trigger) {
-        if (disarm && (disarm_mask & (1u << r->wheel))) {
-            return RIM_DISARM;
-        }
-        return RIM_NONE;        /* a disarm for other wheels */
+    if (disarm) {
+        return (disarm_mask & (1u << r->wheel)) ? RIM_DISARM : RIM_NONE;
     }
     return (trig->wheel_mask & (1u << r->wheel)) ? RIM_FIRE : RIM_NONE;
 }

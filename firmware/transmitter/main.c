@@ -788,14 +788,6 @@ static void spi_frame_handle(const struct spi_slave_frame *f)
             uart_puts(prep_valid ? " sealed\n" : " refused\n");
             return;
         }
-        if (cmd == TL_CMD_CLOSE && plen == TL_CLOSE_PAYLOAD) {
-            /* The decision window of that event has closed: a trigger
-             * cannot matter any more. */
-            if (f->data[TL_PAYLOAD_OFFSET] == dlv.event) {
-                dlv_close = true;
-            }
-            return;
-        }
         if (cmd == TL_CMD_TRIGGER && plen == TL_TRIGGER_PAYLOAD) {
             dlv_start(seq, f->data[TL_PAYLOAD_OFFSET], f->data[TL_PAYLOAD_OFFSET + 1u], f->t_end);
             uart_puts("trigger seq=");
@@ -805,6 +797,14 @@ static void spi_frame_handle(const struct spi_slave_frame *f)
             uart_puts(" status=");
             uart_put_u32(dlv.cmd_status);
             uart_putc('\n');
+        }
+        if (cmd == TL_CMD_CLOSE && plen == TL_CLOSE_PAYLOAD) {
+            /* The decision window of that event has closed: a trigger
+             * cannot matter any more. */
+            if (f->data[TL_PAYLOAD_OFFSET] == dlv.event) {
+                dlv_close = true;
+            }
+            return;
         }
         return;
     }

@@ -153,3 +153,30 @@ def test_a_rim_that_stays_dead_is_tried_until_the_window_closes(lag_cyc):
     print(f"\nFL dead: {len(to_fl)} unicasts to it, the last at {ms(to_fl[-1] - r['t_trig']):.1f} ms; "
           f"gave up at {t_gave_up_ms:.1f} ms")
     assert len(to_fl) >= 50 and late, len(to_fl)
+
+
+def test_a_rebooted_rim_that_cannot_be_heard_is_resynchronised_blind(lag_cyc):
+    """FL reboots 10 ms before T and nothing it sends reaches the transmitter (its
+    announcement, confirmations and ACKs lost: air_link loss 1): after RESYNC_AFTER_TRIES
+    (3) unconfirmed unicasts the transmitter takes FL's floor as (counter at T) + 4096,
+    above any floor a reboot can leave (docs/radio_protocol.md 4), and FL opens once its
+    reservation (~32 ms after its boot) covers that: within BLIND_MAX_MS of T (the
+    unicast phase from 20 ms; 3 tries unanswered, each 4 attempts of ~3.2 ms (CSMA-CA,
+    1.1 ms on air, the 0.86 ms ACK wait) + a confirmation wait of <= 8 ms = ~21 ms; the
+    4th try's first attempt ~2 ms: ~85 ms)."""
+    BLIND_MAX_MS = 100.0
+    with Bench({"gateway": paths.test_image("gw_trigger")}) as b:
+        b.air_link("rim_fl", "transmitter", loss=1)
+        t_send = round(SEND_AT_S * F_CPU_HZ)
+        b.run_until(t_cyc=t_send + lag_cyc - round(0.010 * F_CPU_HZ))
+        b.power_cut("rim_fl", 0.001)
+        b.run_until(t_cyc=t_send)
+        n0 = len(b.events)
+        b.uart_send("gateway", b"trigger\n")
+        b.run(0.3)
+        t_trig = trigger_end(b, n0)
+        rises = [t for t, lv in b.pin_edges("rim_fl", "B5") if lv == 1 and t > t_trig]
+        resync = [l for _, l in b.uart_lines("transmitter") if l.startswith("resync wheel=0")]
+        print(f"\nFL unheard, rebooted at T-10 ms: valve at {ms(rises[0] - t_trig) if rises else None} ms, {resync}")
+        assert resync
+        assert rises and ms(rises[0] - t_trig) <= BLIND_MAX_MS

@@ -154,17 +154,24 @@ static uint8_t valve_byte(void)
     return v;
 }
 
-/* A poll reply goes out at once, without CSMA-CA and without ACK: the
- * transmitter has left the air to this rim and the next poll is the retry.
- * A confirmation uses CSMA-CA, the ACK and the retries. */
 static uint32_t own_ceiling(void)
 {
     uint32_t top = rim_logic_window_open(&logic) ? own_boot_top : 0u;
     return own_ctr.committed > top ? own_ctr.committed : top;
 }
 
-static bool send_status(uint8_t reason, bool poll_reply)
+/* A poll reply goes out at once, without CSMA-CA and without ACK: the
+ * transmitter has left the air to this rim and the next poll is the retry.
+ * A confirmation uses CSMA-CA, the ACK and the retries. A notice (boot
+ * announcement, stale trigger) uses CSMA-CA and asks for the ACK but makes a
+ * single attempt: it is repeated at its own pace, and a rim that transmits
+ * cannot hear a trigger (with an unreachable transmitter, 4 attempts of
+ * ~2.5 ms each kept the rim deaf half of the time). */
+enum status_how { STATUS_POLL_REPLY, STATUS_CONFIRM, STATUS_NOTICE };
+
+static bool send_status(uint8_t reason, uint8_t how)
 {
+    bool poll_reply = how == STATUS_POLL_REPLY;
     uint8_t psdu[F154_MAX_PSDU_BYTES];
     uint8_t payload[RADIO_STATUS_BYTES];
 
@@ -189,7 +196,8 @@ static bool send_status(uint8_t reason, bool poll_reply)
                          .sec_level = RADIO_SEC_LEVEL, .frame_counter = own_next };
     uint8_t n = radio_seal(psdu, &h, payload, radio_status_encode(payload, &s), self_ext);
     bool on = poll_reply ? trx_tx_aret_on(TRX_RETRIES_NONE, TRX_CSMA_OFF)
-                         : trx_tx_aret_on(TRX_FRAME_RETRIES, TRX_CSMA_RETRIES);
+            : trx_tx_aret_on(how == STATUS_CONFIRM ? TRX_FRAME_RETRIES : TRX_RETRIES_NONE,
+                             TRX_CSMA_RETRIES);
     if (n == 0u || !on) {
         (void)trx_rx_aack_on();
         return false;
@@ -236,7 +244,7 @@ static void on_frame(const uint8_t *psdu, uint8_t len, bool crc_ok)
     enum rim_action a = rim_logic_frame(&logic, psdu, len, crc_ok, &t, &v);
 
     if (a == RIM_POLLED) {
-        if (send_status(reply_reason, true)) {
+        if (send_status(reply_reason, STATUS_POLL_REPLY)) {
             if (reply_reason == RADIO_STATUS_BOOT) {
                 announce_tries = 0;     /* the transmitter has our floor */
             }
@@ -246,7 +254,7 @@ static void on_frame(const uint8_t *psdu, uint8_t len, bool crc_ok)
     }
     if (a == RIM_POLLED_STALE) {
         if (stale_reply_allowed()) {
-            (void)send_status(RADIO_STATUS_REJECT, true);
+            (void)send_status(RADIO_STATUS_REJECT, STATUS_POLL_REPLY);
         }
     }
     if (a == RIM_FIRE) {
@@ -291,7 +299,7 @@ static void on_frame(const uint8_t *psdu, uint8_t len, bool crc_ok)
          * wheel's confirmation slot. */
         if ((t.wheel_mask & (1u << wheel)) && stale_reply_allowed()) {
             if (t.copies == RADIO_COPY_UNICAST) {
-                (void)send_status(RADIO_STATUS_REJECT, false);
+                (void)send_status(RADIO_STATUS_REJECT, STATUS_NOTICE);
             } else {
                 schedule_confirm(&t, RADIO_STATUS_REJECT);
             }
@@ -481,13 +489,14 @@ int main(void)
                 }
                 if (announce_tries && !announce_tx && !tx_busy && !confirm_pending
                     && rim_logic_window_open(&logic) && tick_reached(now, announce_at_ms)
-                    && send_status(RADIO_STATUS_BOOT, false)) {
+                    && send_status(RADIO_STATUS_BOOT, STATUS_NOTICE)) {
                     announce_tries--;
                     announce_tx = true;
                 }
             }
             if (confirm_pending && tick_reached(now, confirm_at_ms)
-                && send_status(confirm_reason, false)) {
+                && send_status(confirm_reason, confirm_reason == RADIO_STATUS_CONFIRM
+                                               ? STATUS_CONFIRM : STATUS_NOTICE)) {
                 confirm_pending = false;
             }
             if (tick_reached(now, next_adc_ms)) {

@@ -71,6 +71,7 @@
  * reset) the transmitter stops on its own after this. */
 #define DLV_WINDOW_MAX_MS       1000u
 #define UNICAST_OTHER_CHANNEL_EVERY 3u
+#define RESYNC_AFTER_TRIES      3u      /* unconfirmed unicasts before the floor is assumed */
 /* < RIM_RX_LOW_WATER (2048), so a transmitter reset stays inside every
  * rim's ceiling; polls use ~8 counters a second: one reservation (one
  * EEPROM record) every ~2 minutes of operation. */
@@ -125,7 +126,7 @@ static uint8_t burst_index;
 static uint8_t unicast_wheel;
 static uint8_t unicast_tries[TL_WHEELS];
 static uint32_t dlv_first_ctr;      /* next_counter at the TRIGGER */
-static bool dlv_jumped;             /* the counter jumped past any rebooted rim's floor */
+static uint8_t dlv_jumped;          /* wheels whose floor was assumed past any reboot's */
 static bool dlv_close;              /* the gateway closed the window */
 /* Two counter lanes (docs/radio_protocol.md 4): a rim that rebooted has its
  * floor up to a reservation block above our counter; frames for it take
@@ -424,7 +425,7 @@ static void dlv_start(uint8_t seq, uint8_t event, uint8_t mask, uint16_t t0)
     for (uint8_t w = 0; w < TL_WHEELS; w++) {
         unicast_tries[w] = 0;
     }
-    dlv_jumped = false;
+    dlv_jumped = 0;
     dlv_close = false;
 }
 
@@ -439,18 +440,19 @@ static void dlv_next_unicast(void)
             if (unicast_tries[w] != UINT8_MAX) {
                 unicast_tries[w]++;
             }
-            if (unicast_tries[w] > 1u && (dlv.acked & bit) && !dlv_jumped) {
-                /* It received a unicast (its radio ACKed) but did not
-                 * confirm: it may have rebooted with a floor up to one
-                 * reservation block above the counter it last saw
-                 * (<= dlv_first_ctr). Not on a missing ACK (out of reach,
-                 * jammed): the jump would push the counter past the other
-                 * rims' ceilings for nothing. */
+            if (unicast_tries[w] > RESYNC_AFTER_TRIES && !(dlv_jumped & bit)) {
+                /* Tried again and again without a confirmation and without
+                 * its floor: it may have rebooted with a floor up to one
+                 * reservation block above the counters it had seen
+                 * (<= dlv_first_ctr) and its announcement got lost. Its
+                 * frames come from above that from now on (the upper lane:
+                 * the other rims never see them); a rim that was only out
+                 * of reach loses one reservation write (~32 ms) by it. */
                 uint32_t past = dlv_first_ctr + RADIO_RX_RESERVE_BLOCK;
                 if (rim_floor[w] < past) {
-                    rim_floor[w] = past;    /* its frames from the upper lane */
+                    rim_floor[w] = past;
                 }
-                dlv_jumped = true;
+                dlv_jumped |= bit;
                 uart_puts("resync wheel=");
                 uart_put_u32(w);
                 uart_puts(" floor>=");

@@ -63,7 +63,9 @@ def trigger_run(tmp_path_factory):
 def test_every_frame_dissected_fcs_good_every_mic_verified(trigger_run):
     rep, s = trigger_run
     rows = tshark(rep / "air.pcap", rep / "wireshark")
-    assert len(rows) == s["radio"]["frames"] > 50
+    # every frame the bench put on the air, and at least the burst's 3 copies and
+    # the 4 rims' confirmations (docs/radio_protocol.md)
+    assert len(rows) == s["radio"]["frames"] >= 3 + 4
     assert all(r["_ws.malformed"] == "" for r in rows)
     assert all(r["wpan.fcs_ok"] == "1" for r in rows)
     assert [r["wpan-tap.ch_num"] for r in rows] == s["channels"] and "25" in s["channels"]
@@ -117,7 +119,7 @@ def test_the_tap_records_follow_the_spec(trigger_run):
         t = sec * 10**9 + ns
         assert t >= t_prev and sec >= pcap.LOG_EPOCH_S
         t_prev, off, n = t, off + 16 + incl, n + 1
-    assert off == len(data) and n > 50
+    assert off == len(data) and n >= 3 + 4
 
 
 def test_trace_writes_the_capture_and_its_tables(tmp_path):

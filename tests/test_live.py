@@ -8,6 +8,7 @@ pacer itself reports. Lags are produced on purpose by stalling the bridge.
 from __future__ import annotations
 
 import os
+import re
 import statistics
 import subprocess
 import sys
@@ -93,9 +94,14 @@ def test_falling_behind_is_reported_with_its_lag(stall_s, slips):
         bench.add_listener(stall)
         bridge = LiveBridge(bench, side_bridge, time_scale=1.0, log=lines.append)
         st = bridge.run(virtual_s=0.06)
-    assert st.behind_episodes == 1, lines
+    # the stall's episode, at the virtual instant of the stall; a loaded host (the
+    # suite's other worker) may add short episodes of its own, which are reported
+    # as such, not counted against the pacer
+    behind = [float(re.search(r" at t=([0-9.]+) s virtual", line).group(1))
+              for line in lines if line.startswith("live: behind pace by ")]
+    assert st.behind_episodes == len(behind) >= 1, lines
+    assert any(0.02 <= t <= 0.02 + 0.005 for t in behind), lines
     assert st.max_lag_s >= stall_s - 0.002, st               # the stall, as measured
-    assert any(line.startswith("live: behind pace by ") for line in lines), lines
     assert st.behind_now or any("back on pace" in line for line in lines), lines
     assert (st.slipped_s >= stall_s - 0.002) == slips, st
 

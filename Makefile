@@ -9,7 +9,7 @@
 # Other targets: deps, firmware, simbench (the bench binary), stop-sim, sim-status,
 # bench (the figures of docs/performance.md, also `make benchmark`; benchmark-quick:
 # its smoke test), profile (callgrind: where the bench's instructions go),
-# vcan, guest, test-live, clean, distclean.
+# vcan, guest, test-live, fuzz (SECONDS=N per target, docs/fuzzing.md), clean, distclean.
 # Everything a fresh Debian/Ubuntu machine needs is installed by `make deps`
 # (apt packages, then a virtualenv .venv with pyproject.toml's dependencies);
 # it is idempotent and quick once satisfied.
@@ -26,7 +26,8 @@ BUILD_ID     := $(shell git -C $(ROOT) describe --always --dirty 2>/dev/null || 
 
 APT_PACKAGES := gcc-avr avr-libc binutils-avr simavr libsimavr-dev libelf-dev \
                 pkg-config gcc make python3 python3-venv \
-                qemu-system-x86 busybox-static kmod cpio xz-utils can-utils avrdude valgrind tshark
+                qemu-system-x86 busybox-static kmod cpio xz-utils can-utils avrdude valgrind tshark \
+                clang libclang-rt-14-dev
 SUDO         := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 BENCH_DIR    := harness/simbench
@@ -102,6 +103,14 @@ benchmark-quick: deps firmware simbench
 # "Profile"): repeatable where wall time is not.
 profile: deps firmware simbench
 	@$(PY) tools/profile-bench
+
+# Coverage-guided fuzzing of the firmware's parsers (docs/fuzzing.md): each
+# target SECONDS s with libFuzzer + ASan/UBSan; prints executions per target.
+SECONDS      ?= 60
+fuzz: deps firmware
+	@$(MAKE) --no-print-directory -C fuzz run BUILD=$(BUILD)/fuzz GEN=$(BUILD)/firmware/gen SECONDS=$(SECONDS)
+
+.PHONY: fuzz
 
 sim-status: venv
 	@$(PY) -m harness sim status

@@ -1,0 +1,73 @@
+# Coverage-guided fuzzing of the firmware's parsers on the host (docs/fuzzing.md):
+# clang's libFuzzer with AddressSanitizer and UndefinedBehaviorSanitizer over the
+# unmodified firmware sources.
+#
+#   make -C fuzz            build every target into $(BUILD)
+#   make -C fuzz run SECONDS=N   run each target N s on a copy of its corpus
+#   make -C fuzz check RUNS=N    run each target N executions on fuzz/corpus (CI)
+#
+# GEN is the directory of the DBC's generated C (firmware `make gen`).
+
+ROOT      := $(abspath ..)
+BUILD     ?= $(ROOT)/build/fuzz
+GEN       ?= $(ROOT)/build/firmware/gen
+FW        := $(ROOT)/firmware
+CLANG     ?= clang
+SECONDS   ?= 60
+RUNS      ?= 2000
+SANITIZE  := -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined
+CFLAGS    := -std=gnu11 -O1 -g -Wall -Wextra -Werror $(SANITIZE) -fno-fast-math -ffp-contract=off \
+             -I$(ROOT)/fuzz -I$(FW)/common -I$(FW)/gateway -I$(FW)/rim -I$(FW)/transmitter -I$(GEN)
+
+TARGETS   := gateway_rx
+
+GATEWAY_SRCS := $(FW)/gateway/rx_check.c $(FW)/gateway/gw_frames.c $(FW)/gateway/can_time.c \
+                gw_logic_clang.c $(FW)/gateway/gw_cal.c $(FW)/common/crc16.c \
+                $(FW)/common/e2e.c $(FW)/common/decision.c $(GEN)/trigger_chain.c
+
+SRCS_gateway_rx := fuzz_gateway_rx.c $(GATEWAY_SRCS)
+
+BINS := $(addprefix $(BUILD)/fuzz_,$(TARGETS))
+
+.PHONY: all run check list
+all: $(BINS)
+
+list:
+	@echo $(TARGETS)
+
+.SECONDEXPANSION:
+$(BUILD)/fuzz_%: $$(SRCS_$$*) fuzz_common.h $(wildcard $(FW)/common/*.h $(FW)/gateway/*.h $(FW)/rim/*.h $(FW)/transmitter/*.h) Makefile
+	@mkdir -p $(@D)
+	@echo "  CLANG fuzz_$*"
+	@$(CLANG) $(CFLAGS) -o $@ $(SRCS_$*) -lm
+
+# Each target SECONDS s; new inputs go to build/fuzz/corpus/<target> (seeded
+# from fuzz/corpus/<target>), so the repository's corpus stays small. Prints
+# the executions and exec/s per target.
+run: $(BINS)
+	@set -e; for t in $(TARGETS); do \
+	  mkdir -p $(BUILD)/corpus/$$t $(BUILD)/artifacts/$$t; \
+	  $(BUILD)/fuzz_$$t -max_total_time=$(SECONDS) -print_final_stats=1 \
+	    -artifact_prefix=$(BUILD)/artifacts/$$t/ $(BUILD)/corpus/$$t corpus/$$t \
+	    > $(BUILD)/$$t.log 2>&1 || { tail -30 $(BUILD)/$$t.log; echo "fuzz $$t: FAILED (log $(BUILD)/$$t.log)"; exit 1; }; \
+	  execs=$$(sed -n 's/^stat::number_of_executed_units: *//p' $(BUILD)/$$t.log); \
+	  rate=$$(sed -n 's/^stat::average_exec_per_sec: *//p' $(BUILD)/$$t.log); \
+	  cov=$$(grep -o 'cov: [0-9]*' $(BUILD)/$$t.log | tail -1); \
+	  echo "fuzz $$t: $$execs executions in $(SECONDS) s ($$rate exec/s, $$cov edges)"; \
+	done
+
+# The CI-sized run: RUNS executions of each target on the repository's corpus.
+check: $(BINS)
+	@set -e; for t in $(TARGETS); do \
+	  $(BUILD)/fuzz_$$t -runs=$(RUNS) -seed=1 corpus/$$t > $(BUILD)/$$t.check.log 2>&1 \
+	    || { tail -30 $(BUILD)/$$t.check.log; echo "fuzz $$t: FAILED"; exit 1; }; \
+	  echo "fuzz $$t: $(RUNS) executions passed"; \
+	done
+
+# The same gateway target on a build with GW_ACCEPT_UNAUTHENTICATED_COMMANDS=1
+# (gw_logic.h: the former, known-unsafe behaviour): tests/test_fuzz.py shows
+# that the target's invariants catch what that build does wrong.
+$(BUILD)/fuzz_gateway_rx_unauth: $(SRCS_gateway_rx) fuzz_common.h $(wildcard $(FW)/gateway/*.h) Makefile
+	@mkdir -p $(@D)
+	@echo "  CLANG $(@F)"
+	@$(CLANG) $(CFLAGS) -DGW_ACCEPT_UNAUTHENTICATED_COMMANDS=1 -o $@ $(SRCS_gateway_rx) -lm

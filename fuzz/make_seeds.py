@@ -1,0 +1,61 @@
+"""Writes the seed corpus of the fuzz targets (fuzz/corpus/<target>/), in the
+input formats their .c files describe. The frames are encoded with cantools
+from the DBC (harness.dbc), not by the firmware's code.
+
+    .venv/bin/python fuzz/make_seeds.py
+
+Seeds are scenarios a fuzzer would take long to find: a full approach to a
+standing obstacle that the gateway must trigger on, the same at standstill,
+and an approach with a Disarm/Arm command pair in it.
+"""
+from __future__ import annotations
+
+import struct
+from pathlib import Path
+
+from harness import dbc
+
+CORPUS = Path(__file__).resolve().parent / "corpus"
+SNS, ESC, CMD = dbc.message("SNS_Object"), dbc.message("ESC_VehicleDynamics"), dbc.message("TST_Command")
+TICKS_PER_S = 100_000               # CAN timer ticks of 10 us
+CYCLE_S = 0.010
+ESC_LEAD_TICKS = 40                 # the ESC frame 0.4 ms before the sensor's
+SEAL = 0x03                         # ctl: the harness writes the alive counter and the CRC
+
+
+def frame_event(kind: int, dt_ticks: int, payload: bytes, ctl: int = SEAL, tail: bytes = b"") -> bytes:
+    return bytes([kind]) + struct.pack("<H", dt_ticks) + bytes([ctl]) + payload + tail
+
+
+def approach(v_mps: float, gap0_m: float, cycles: int, *, commands: bool = False) -> bytes:
+    out = bytearray([0x00])         # start time 0
+    direction = 1 if v_mps > 0 else 0
+    for k in range(cycles):
+        t = k * CYCLE_S
+        gap = max(0.0, gap0_m - v_mps * t)
+        esc = dbc.encode(ESC, 0, ESC_DriveDirection=direction, ESC_VehicleSpeed=v_mps, ESC_LongAccel=0.0)
+        sns = dbc.encode(SNS, 0, SNS_ObjValid=1, SNS_ObjDistance=gap, SNS_ObjRelSpeed=-v_mps,
+                         SNS_ObjRelAccel=0.0, SNS_ObjQuality=90)
+        out += frame_event(1, int(CYCLE_S * TICKS_PER_S) - ESC_LEAD_TICKS, esc)
+        out += frame_event(0, ESC_LEAD_TICKS, sns)
+        if commands and k in (10, 12):
+            code = 2 if k == 10 else 1                  # Disarm, then Arm
+            cmd = dbc.encode(CMD, 0, CMD_Code=code, CMD_Param=0, CMD_Freshness=k, CMD_MAC=0)
+            out += frame_event(2, 100, cmd, tail=b"\x01")   # the tester's MAC was right
+    return bytes(out)
+
+
+def write(target: str, name: str, data: bytes) -> None:
+    d = CORPUS / target
+    d.mkdir(parents=True, exist_ok=True)
+    (d / name).write_bytes(data)
+
+
+def main() -> None:
+    write("gateway_rx", "approach_20mps", approach(20.0, 27.0, 30))
+    write("gateway_rx", "standstill", approach(0.0, 5.0, 20))
+    write("gateway_rx", "approach_disarm_arm", approach(15.0, 16.0, 40, commands=True))
+
+
+if __name__ == "__main__":
+    main()

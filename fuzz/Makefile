@@ -17,15 +17,17 @@ SECONDS   ?= 60
 RUNS      ?= 2000
 SANITIZE  := -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined
 CFLAGS    := -std=gnu11 -O1 -g -Wall -Wextra -Werror $(SANITIZE) -fno-fast-math -ffp-contract=off \
-             -I$(ROOT)/fuzz -I$(FW)/common -I$(FW)/gateway -I$(FW)/rim -I$(FW)/transmitter -I$(GEN)
+             -I$(ROOT)/fuzz -I$(ROOT)/fuzz/shims -I$(FW)/common -I$(FW)/gateway -I$(FW)/rim -I$(FW)/transmitter -I$(GEN)
 
-TARGETS   := gateway_rx
+TARGETS   := gateway_rx gateway_auth
 
 GATEWAY_SRCS := $(FW)/gateway/rx_check.c $(FW)/gateway/gw_frames.c $(FW)/gateway/can_time.c \
                 gw_logic_clang.c $(FW)/gateway/gw_cal.c $(FW)/common/crc16.c \
                 $(FW)/common/e2e.c $(FW)/common/decision.c $(GEN)/trigger_chain.c
 
 SRCS_gateway_rx := fuzz_gateway_rx.c $(GATEWAY_SRCS)
+SRCS_gateway_auth := fuzz_gateway_auth.c gw_auth_avr.c shims/avr_shim.c $(FW)/common/cmac.c \
+                     $(FW)/common/aes_soft.c $(FW)/common/eeprom_counter.c $(FW)/common/crc16.c
 
 BINS := $(addprefix $(BUILD)/fuzz_,$(TARGETS))
 
@@ -36,7 +38,7 @@ list:
 	@echo $(TARGETS)
 
 .SECONDEXPANSION:
-$(BUILD)/fuzz_%: $$(SRCS_$$*) fuzz_common.h $(wildcard $(FW)/common/*.h $(FW)/gateway/*.h $(FW)/rim/*.h $(FW)/transmitter/*.h) Makefile
+$(BUILD)/fuzz_%: $$(SRCS_$$*) fuzz_common.h $(wildcard shims/*.h shims/avr/*.h) $(wildcard $(FW)/common/*.h $(FW)/gateway/*.h $(FW)/rim/*.h $(FW)/transmitter/*.h) Makefile
 	@mkdir -p $(@D)
 	@echo "  CLANG fuzz_$*"
 	@$(CLANG) $(CFLAGS) -o $@ $(SRCS_$*) -lm

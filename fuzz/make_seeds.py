@@ -45,6 +45,23 @@ def approach(v_mps: float, gap0_m: float, cycles: int, *, commands: bool = False
     return bytes(out)
 
 
+def auth_session(corrupt: bytes = b"") -> bytes:
+    """Commands sealed by the harness (op 0: code, param, counter, FV step),
+    a replay, an old FV, a jump, background polls, power cuts mid-write."""
+    out = bytearray([len(corrupt) // 2]) + corrupt
+    for k in range(1, 4):
+        out += bytes([0, 1, 0, k, 1])                   # Arm, FV + 1
+        out += bytes([2, 40])                           # the store writes it
+    out += bytes([0, 2, 0, 4, 0])                       # a replay: FV + 0
+    out += bytes([0, 2, 0, 5, 0xFF])                    # an old FV: - 1
+    out += bytes([0x10, 2, 0, 6, 1])                    # a jump of 256
+    out += bytes([0, 5, 0x41, 7, 3])                    # SetCalibration, FV + 3
+    out += bytes([3, 5, 0x00, 20])                      # cut at the 5th byte write, torn 0x00
+    out += bytes([0, 1, 0, 8, 1, 3, 0, 0xA5, 0])        # accepted, cut at once (before the store)
+    out += bytes([1]) + bytes(range(8))                 # a forged frame
+    return bytes(out)
+
+
 def write(target: str, name: str, data: bytes) -> None:
     d = CORPUS / target
     d.mkdir(parents=True, exist_ok=True)
@@ -55,6 +72,9 @@ def main() -> None:
     write("gateway_rx", "approach_20mps", approach(20.0, 27.0, 30))
     write("gateway_rx", "standstill", approach(0.0, 5.0, 20))
     write("gateway_rx", "approach_disarm_arm", approach(15.0, 16.0, 40, commands=True))
+    write("gateway_auth", "session", auth_session())
+    write("gateway_auth", "bad_key_crc", auth_session(bytes([18, 0x01])))
+    write("gateway_auth", "corrupt_fv_store", auth_session(bytes([0x20, 0xFF, 0x26, 0x12])))
 
 
 if __name__ == "__main__":

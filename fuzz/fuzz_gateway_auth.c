@@ -1,0 +1,199 @@
+/*
+ * fuzz_gateway_auth.c - TST_Command authentication (gateway/gw_auth.c, its
+ * AVR part on the shims of fuzz/shims/avr/, with common/cmac.c,
+ * common/aes_soft.c and the FV store common/eeprom_counter.c) over command
+ * sequences with EEPROM corruption and power cuts.
+ *
+ * Input: byte 0: n = its low 2 bits EEPROM corruptions of the key record and
+ * FV store (0x020..0x04F), each an (offset, xor) byte pair; then events:
+ *   op & 3 = 0 the tester's command, sealed here: code, param, counter
+ *              byte, s (int8); its FV = last accepted + s (x 256 when op
+ *              bit 4 is set: a jump beyond the window)
+ *            1 a forged command: 8 payload bytes as given
+ *            2 background: gw_auth_poll() (next byte) times
+ *            3 power cut: after (next byte & 31) more EEPROM byte writes, the
+ *              byte hit gets the value of the byte after; (next byte) polls;
+ *              then a reboot, gw_auth_init()
+ * The sealing uses common/cmac.c (tests/test_cmac_host.py holds it to the
+ * RFC 4493 vectors) with the key of the gateway's shipped EEPROM image;
+ * the MAC input, the FV reconstruction and the key record's CRC-16 are
+ * computed here from docs/can_database.md and gw_auth.h.
+ *
+ * Invariants: the key record is judged valid exactly when magic, version and
+ * CRC-16/CCITT-FALSE hold; gw_auth_check() returns OK exactly for a command
+ * whose reconstructed FV is fresh (1..128 above the last accepted) and whose
+ * 3-byte MAC matches that FV under the key, with a valid key and FV store,
+ * and then the last FV is that FV; a rejection is Stale for a freshness
+ * failure and BadMac otherwise, and moves nothing; a power cut never
+ * corrupts an FV store that only power cuts touched, and after the reboot the last FV is between the
+ * last one the store had written completely and the last one accepted.
+ */
+#include <string.h>
+
+#include "avr_shim.h"
+#include "cmac.h"
+#include "fuzz_common.h"
+#include "gw_auth.h"
+#include "trigger_chain.h"
+
+#define KEY_EE                  GW_AUTH_KEY_EE_ADDR
+#define FV_EE                   GW_AUTH_FV_EE_ADDR
+#define CORRUPT_SPAN            0x30u       /* key record .. end of the FV store */
+
+void fuzz_gw_auth_image(uint8_t *out, size_t n);
+size_t fuzz_gw_auth_image_size(void);
+bool fuzz_gw_auth_store_idle(void);
+
+static uint16_t crc16_ccitt_false_bitwise(const uint8_t *d, unsigned n)
+{
+    uint16_t crc = 0xFFFFu;
+    for (unsigned i = 0; i < n; i++) {
+        crc ^= (uint16_t)d[i] << 8;
+        for (int b = 0; b < 8; b++) {
+            crc = (uint16_t)((crc & 0x8000u) ? (crc << 1) ^ 0x1021u : crc << 1);
+        }
+    }
+    return crc;
+}
+
+static bool key_record_valid(const uint8_t *rec)
+{
+    uint16_t crc = crc16_ccitt_false_bitwise(rec, 18);
+    return rec[0] == 'K' && rec[1] == 1u && rec[18] == (uint8_t)(crc >> 8) && rec[19] == (uint8_t)crc;
+}
+
+/* The first 3 bytes of the CMAC over 0x06 0xF0 | payload[1..3] | fv (BE). */
+static void mac3(const struct cmac_key *k, const uint8_t *payload, uint32_t fv, uint8_t out[3])
+{
+    uint8_t in[9] = { (uint8_t)(TRIGGER_CHAIN_TST_COMMAND_FRAME_ID >> 8), (uint8_t)TRIGGER_CHAIN_TST_COMMAND_FRAME_ID,
+                      payload[1], payload[2], payload[3],
+                      (uint8_t)(fv >> 24), (uint8_t)(fv >> 16), (uint8_t)(fv >> 8), (uint8_t)fv };
+    uint8_t mac[CMAC_BYTES];
+    FUZZ_ASSERT(cmac_compute(k, in, sizeof in, mac), "cmac_compute");
+    memcpy(out, mac, 3);
+}
+
+/* The smallest FV > last with these low 8 bits, if within the window. */
+static bool reconstruct(uint32_t last, uint8_t low, uint32_t *fv)
+{
+    uint64_t c = ((uint64_t)last & ~0xFFull) | low;
+    if (c <= last) {
+        c += 0x100u;
+    }
+    if (c > 0xFFFFFFFFull || c - last > GW_AUTH_FV_WINDOW) {
+        return false;
+    }
+    *fv = (uint32_t)c;
+    return true;
+}
+
+int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
+{
+    struct fuzz_in in = { data, size };
+    size_t image = fuzz_gw_auth_image_size();
+
+    memset(fuzz_ee, 0xFF, sizeof fuzz_ee);
+    FUZZ_ASSERT(image <= FUZZ_EE_BYTES, "the EEPROM image fits");
+    fuzz_gw_auth_image(fuzz_ee, image);
+    fuzz_ee_power_on();
+    uint8_t n = fuzz_u8(&in) & 3u;
+    bool store_corrupted = false;       /* a fault outside the power-cut model */
+    for (uint8_t i = 0; i < n; i++) {
+        uint8_t off = fuzz_u8(&in) % CORRUPT_SPAN;
+        uint8_t x = fuzz_u8(&in);
+        fuzz_ee[KEY_EE + off] ^= x;
+        store_corrupted |= x != 0u && KEY_EE + off >= FV_EE;
+    }
+    bool key_ok = key_record_valid(&fuzz_ee[KEY_EE]);
+    struct cmac_key k;
+    bool subkeys = cmac_init(&k, &fuzz_ee[KEY_EE + 2]);
+    uint8_t st = gw_auth_init();
+    FUZZ_ASSERT(((st & 1u) != 0) == !(key_ok && subkeys), "the key record is valid exactly when its CRC holds");
+    key_ok = key_ok && subkeys;
+    bool fv_ok = (st & 2u) == 0;
+    uint32_t last = gw_auth_last_fv();
+    uint32_t durable = last;
+
+    while (in.left > 0u) {
+        uint8_t op = fuzz_u8(&in);
+        uint8_t p[8] = { 0 };
+        bool sealed = false;
+        uint32_t fv_true = 0;
+        switch (op & 3u) {
+        case 0: {
+            p[1] = fuzz_u8(&in);
+            p[2] = fuzz_u8(&in);
+            p[3] = fuzz_u8(&in);
+            int32_t s = (int8_t)fuzz_u8(&in);
+            fv_true = last + (uint32_t)(s * ((op & 0x10u) ? 256 : 1));
+            p[4] = (uint8_t)fv_true;
+            if (key_ok) {
+                mac3(&k, p, fv_true, &p[5]);
+            }
+            sealed = key_ok;
+            break;
+        }
+        case 1:
+            for (int i = 0; i < 8; i++) {
+                p[i] = fuzz_u8(&in);
+            }
+            break;
+        case 2: {
+            for (uint8_t m = fuzz_u8(&in); m > 0u; m--) {
+                gw_auth_poll();
+            }
+            if (fuzz_gw_auth_store_idle()) {
+                durable = last;
+            }
+            continue;
+        }
+        default: {
+            uint8_t after = fuzz_u8(&in) & 31u;
+            fuzz_ee_cut_after(after, fuzz_u8(&in));
+            for (uint8_t m = fuzz_u8(&in); m > 0u; m--) {
+                gw_auth_poll();
+            }
+            if (!fuzz_ee_dead() && fuzz_gw_auth_store_idle()) {
+                durable = last;
+            }
+            fuzz_ee_power_on();
+            st = gw_auth_init();
+            FUZZ_ASSERT(((st & 1u) != 0) == !key_ok, "a power cut leaves the key record as it was");
+            /* (ectr's claim is for a store that only power cuts touched: an erased
+             * slot 0 beside a garbage slot 1 is a state no cut leaves) */
+            FUZZ_ASSERT(!fv_ok || store_corrupted || (st & 2u) == 0, "a power cut never corrupts the FV store");
+            fv_ok = (st & 2u) == 0;
+            uint32_t now = gw_auth_last_fv();
+            FUZZ_ASSERT(now >= durable && now <= last,
+                        "after a reboot the FV lies between the last one stored and the last accepted");
+            last = now;
+            durable = now;
+            continue;
+        }
+        }
+        uint32_t fv;
+        bool fresh = reconstruct(last, p[4], &fv);
+        bool mac_ok = false;
+        if (fresh && key_ok) {
+            uint8_t want[3];
+            mac3(&k, p, fv, want);
+            mac_ok = memcmp(want, &p[5], 3) == 0;
+        }
+        uint8_t res = gw_auth_check(p);
+        bool ok_expected = fv_ok && fresh && key_ok && mac_ok;
+        FUZZ_ASSERT((res == GW_AUTH_OK) == ok_expected,
+                    "a command is authentic exactly when its FV is fresh and its MAC matches");
+        if (sealed && fv_ok && fv_true - last >= 1u && fv_true - last <= GW_AUTH_FV_WINDOW) {
+            FUZZ_ASSERT(res == GW_AUTH_OK, "the tester's fresh, sealed command is accepted");
+        }
+        if (res == GW_AUTH_OK) {
+            FUZZ_ASSERT(gw_auth_last_fv() == fv, "the accepted FV becomes the last one");
+            last = fv;
+        } else {
+            FUZZ_ASSERT(res == (fv_ok && fresh ? GW_AUTH_BAD_MAC : GW_AUTH_STALE),
+                        "a rejection is Stale for freshness, BadMac otherwise");
+            FUZZ_ASSERT(gw_auth_last_fv() == last, "a rejected command moves nothing");
+        }
+    }
+    return 0;
+}

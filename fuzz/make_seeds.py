@@ -62,6 +62,35 @@ def auth_session(corrupt: bytes = b"") -> bytes:
     return bytes(out)
 
 
+def crc16(data: bytes) -> int:
+    """CRC-16/CCITT-FALSE (crcmod's predefined 'crc-ccitt-false' parameters)."""
+    crc = 0xFFFF
+    for b in data:
+        crc ^= b << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1021) & 0xFFFF if crc & 0x8000 else (crc << 1) & 0xFFFF
+    return crc
+
+
+def tl_frame(cmd: int, seq: int, payload: bytes) -> bytes:
+    """docs/radio_protocol.md / trigger_link.h: START LEN CMD SEQ payload CRC (big-endian)."""
+    body = bytes([2 + len(payload), cmd, seq]) + payload
+    c = crc16(body)
+    return bytes([0x7E]) + body + bytes([c >> 8, c & 0xFF])
+
+
+def spi_session() -> bytes:
+    out = bytearray()
+    for f in (tl_frame(0x50, 1, b"\x01\x0f"), tl_frame(0x54, 2, b"\x01\x0f"), tl_frame(0x43, 3, b"\x01\x0f"),
+              tl_frame(0x52, 4, b""), bytes([0xA5, 0x01, 0xFE, 0x5A])):
+        out += bytes([0, len(f)]) + f
+    dlv = bytes([2, 1, 1, 4, 0x0F, 0x0F, 0, 4, 0, 10] + [0, 20] * 4)
+    out += bytes([2]) + tl_frame(0x72, 2, dlv) + b"\x02\x0f"
+    rims = bytes(([1, 1, 0x09, 0xC4, 0x13, 0x88, 0, 0, 0, 0] * 4) + [0])
+    out += bytes([3]) + tl_frame(0x73, 9, rims) + b"\x03\x0f"
+    return bytes(out)
+
+
 def write(target: str, name: str, data: bytes) -> None:
     d = CORPUS / target
     d.mkdir(parents=True, exist_ok=True)
@@ -72,6 +101,7 @@ def main() -> None:
     write("gateway_rx", "approach_20mps", approach(20.0, 27.0, 30))
     write("gateway_rx", "standstill", approach(0.0, 5.0, 20))
     write("gateway_rx", "approach_disarm_arm", approach(15.0, 16.0, 40, commands=True))
+    write("spi_link", "session", spi_session())
     write("gateway_auth", "session", auth_session())
     write("gateway_auth", "bad_key_crc", auth_session(bytes([18, 0x01])))
     write("gateway_auth", "corrupt_fv_store", auth_session(bytes([0x20, 0xFF, 0x26, 0x12])))

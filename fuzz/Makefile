@@ -19,13 +19,16 @@ SANITIZE  := -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined
 CFLAGS    := -std=gnu11 -O1 -g -Wall -Wextra -Werror $(SANITIZE) -fno-fast-math -ffp-contract=off \
              -I$(ROOT)/fuzz -I$(ROOT)/fuzz/shims -I$(FW)/common -I$(FW)/gateway -I$(FW)/rim -I$(FW)/transmitter -I$(GEN)
 
-TARGETS   := gateway_rx gateway_auth spi_link
+TARGETS   := gateway_rx gateway_auth spi_link rim
 
 GATEWAY_SRCS := $(FW)/gateway/rx_check.c $(FW)/gateway/gw_frames.c $(FW)/gateway/can_time.c \
                 gw_logic_clang.c $(FW)/gateway/gw_cal.c $(FW)/common/crc16.c \
                 $(FW)/common/e2e.c $(FW)/common/decision.c $(GEN)/trigger_chain.c
 
 SRCS_gateway_rx := fuzz_gateway_rx.c $(GATEWAY_SRCS)
+SRCS_rim := fuzz_rim.c $(FW)/rim/rim_logic.c $(FW)/common/radio_proto.c $(FW)/common/frame802154.c \
+            $(FW)/common/ccm.c $(FW)/common/aes_soft.c $(FW)/common/eeprom_counter.c \
+            $(FW)/common/crc16.c $(FW)/common/vehicle_cfg.c
 SRCS_spi_link := fuzz_spi_link.c $(FW)/common/trigger_link.c $(FW)/common/crc16.c
 SRCS_gateway_auth := fuzz_gateway_auth.c gw_auth_avr.c shims/avr_shim.c $(FW)/common/cmac.c \
                      $(FW)/common/aes_soft.c $(FW)/common/eeprom_counter.c $(FW)/common/crc16.c

@@ -91,6 +91,25 @@ def spi_session() -> bytes:
     return bytes(out)
 
 
+def rim_session(wheel: int) -> bytes:
+    """Sealed triggers, polls and disarms to this rim and to broadcast, a replay,
+    a forged byte, a jump beyond the ceiling, reservations, power cuts."""
+    out = bytearray([wheel])
+    out += bytes([4, 60])                                   # the first reservation lands
+    out += bytes([0, 5, 0, 1, 0x0F, 0x30, 0])               # broadcast trigger, counter + 5
+    out += bytes([3])                                       # its replay
+    out += bytes([1, 20, 0x01])                             # a forged byte
+    out += bytes([0, 1, 1, 0, wheel, 0, 1])                 # a poll to this rim
+    out += bytes([0, 1, 2, 0, 1 << wheel, 0, 1])            # a disarm
+    out += bytes([0x20, 1, 0, 2, 0x0F, 0, 0])               # a trigger under a wrong key
+    out += bytes([5, 3, 0x00, 40])                          # a power cut at the 4th byte write
+    out += bytes([0, 1, 0, 3, 0x0F, 0, 1])                  # unicast trigger after the reboot
+    out += bytes([0x10, 5, 0, 4, 0x0F, 0, 0])               # a jump of 5 x 1024 counters
+    out += bytes([4, 60, 3])                                # the reservation moves; the retry
+    out += bytes([2, 5, 0x41, 0x88, 0, 0x5E, 0xCA])         # a raw short frame
+    return bytes(out)
+
+
 def write(target: str, name: str, data: bytes) -> None:
     d = CORPUS / target
     d.mkdir(parents=True, exist_ok=True)
@@ -102,6 +121,8 @@ def main() -> None:
     write("gateway_rx", "standstill", approach(0.0, 5.0, 20))
     write("gateway_rx", "approach_disarm_arm", approach(15.0, 16.0, 40, commands=True))
     write("spi_link", "session", spi_session())
+    for w in range(4):
+        write("rim", f"session_wheel{w}", rim_session(w))
     write("gateway_auth", "session", auth_session())
     write("gateway_auth", "bad_key_crc", auth_session(bytes([18, 0x01])))
     write("gateway_auth", "corrupt_fv_store", auth_session(bytes([0x20, 0xFF, 0x26, 0x12])))

@@ -15,7 +15,11 @@ FW        := $(ROOT)/firmware
 CLANG     ?= clang
 SECONDS   ?= 60
 RUNS      ?= 2000
-SANITIZE  := -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined
+# The harnesses' own checking code gets no coverage instrumentation
+# (coverage.ignore): it would only slow each execution; the firmware's code
+# is what is explored.
+SANITIZE  := -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined \
+             -fsanitize-coverage-ignorelist=$(ROOT)/fuzz/coverage.ignore
 CFLAGS    := -std=gnu11 -O1 -g -Wall -Wextra -Werror $(SANITIZE) -fno-fast-math -ffp-contract=off \
              -I$(ROOT)/fuzz -I$(ROOT)/fuzz/shims -I$(FW)/common -I$(FW)/gateway -I$(FW)/rim -I$(FW)/transmitter -I$(GEN)
 
@@ -42,7 +46,7 @@ list:
 	@echo $(TARGETS)
 
 .SECONDEXPANSION:
-$(BUILD)/fuzz_%: $$(SRCS_$$*) fuzz_common.h $(wildcard shims/*.h shims/avr/*.h) $(wildcard $(FW)/common/*.h $(FW)/gateway/*.h $(FW)/rim/*.h $(FW)/transmitter/*.h) Makefile
+$(BUILD)/fuzz_%: $$(SRCS_$$*) fuzz_common.h coverage.ignore $(wildcard shims/*.h shims/avr/*.h) $(wildcard $(FW)/common/*.h $(FW)/gateway/*.h $(FW)/rim/*.h $(FW)/transmitter/*.h) Makefile
 	@mkdir -p $(@D)
 	@echo "  CLANG fuzz_$*"
 	@$(CLANG) $(CFLAGS) -o $@ $(SRCS_$*) -lm

@@ -196,17 +196,16 @@ static void check_trigger(const struct harness *h, const uint8_t *sns, uint32_t 
  * millisecond): timeout supervision, then GW_State. */
 static void tick(struct harness *h, struct rx_check *rx, struct gw_logic *logic)
 {
-    uint16_t before[RX_CLASS_COUNT], acc;
-    snapshot(rx, before, &acc);
+    /* (the counters read from the public struct: this runs every millisecond) */
+    uint16_t before[RX_CLASS_COUNT];
+    memcpy(before, rx->counters, sizeof before);
+    uint16_t acc = rx->accepted;
     uint8_t timeouts = rx_check_poll(rx, h->now);
     uint32_t want = before[RX_CLASS_TIMEOUT] + timeouts;
-    FUZZ_ASSERT(rx_check_counter(rx, RX_CLASS_TIMEOUT) == (want > RX_COUNTER_MAX ? RX_COUNTER_MAX : want),
-                "a poll counts exactly the timeouts it reports");
-    for (uint8_t k = 0; k < RX_CLASS_COUNT; k++) {
-        FUZZ_ASSERT(k == RX_CLASS_TIMEOUT || rx_check_counter(rx, k) == before[k],
-                    "a poll counts nothing but timeouts");
-    }
-    FUZZ_ASSERT(rx_check_accepted(rx) == acc, "a poll accepts nothing");
+    before[RX_CLASS_TIMEOUT] = (uint16_t)(want > RX_COUNTER_MAX ? RX_COUNTER_MAX : want);
+    FUZZ_ASSERT(memcmp(before, rx->counters, sizeof before) == 0,
+                "a poll counts exactly the timeouts it reports, and nothing else");
+    FUZZ_ASSERT(rx->accepted == acc, "a poll accepts nothing");
     gw_logic_tick(logic, rx, h->now / TICKS_PER_MS);
     FUZZ_ASSERT((gw_logic_status(logic)->state == TRIGGER_CHAIN_GW_STATUS_GW_STATE_TRIGGERED_CHOICE)
                 == h->latched, "GW_State is Triggered exactly while latched");

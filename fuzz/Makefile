@@ -66,10 +66,12 @@ run: $(BINS)
 	  echo "fuzz $$t: $$execs executions in $(SECONDS) s ($$rate exec/s, $$cov edges)"; \
 	done
 
-# The CI-sized run: RUNS executions of each target on the repository's corpus.
+# The CI-sized run: RUNS executions of each target on a copy of the
+# repository's corpus (libFuzzer adds new inputs to the first directory).
 check: $(BINS)
 	@set -e; for t in $(TARGETS); do \
-	  $(BUILD)/fuzz_$$t -runs=$(RUNS) -seed=1 corpus/$$t > $(BUILD)/$$t.check.log 2>&1 \
+	  rm -rf $(BUILD)/check/$$t; mkdir -p $(BUILD)/check; cp -r corpus/$$t $(BUILD)/check/$$t; \
+	  $(BUILD)/fuzz_$$t -runs=$(RUNS) -seed=1 $(BUILD)/check/$$t > $(BUILD)/$$t.check.log 2>&1 \
 	    || { tail -30 $(BUILD)/$$t.check.log; echo "fuzz $$t: FAILED"; exit 1; }; \
 	  echo "fuzz $$t: $(RUNS) executions passed"; \
 	done

@@ -23,7 +23,7 @@ import contextlib
 import sys
 
 from . import sim
-from .bench import EVENT_KINDS, Bench, BenchError, check_kinds
+from .bench import EVENT_KINDS, Bench, BenchError, check_kinds, gdb_command_line, parse_gdb_option
 from .paths import CHIPS
 
 EPILOGS = {
@@ -39,6 +39,8 @@ EPILOGS = {
     "run": "examples:\n  python -m harness run plant/scenarios/ccrs_50.toml --json out.json --report out/\n"
            "  python -m harness run plant/scenarios/ --junit junit.xml     (the library, for CI)",
     "benchmark": "example:\n  python -m harness benchmark --quick --json bench.json",
+    "sweep": "examples:\n  python -m harness sweep SWEEP.toml --list      (the runs; nothing run)\n"
+             "  python -m harness sweep SWEEP.toml --workers 2 --out DIR     (docs/sweeps.md: the file)",
     "tester": "examples:\n  python -m harness tester selftest\n  python -m harness tester arm -i socketcan -c can0\n"
               "  python -m harness tester set-calibration --param 0x60 --context hil",
 }
@@ -68,6 +70,18 @@ def _images(pairs: list[str]) -> dict:
             raise BenchError(f"--image expects CHIP=ELF, got {p!r}")
         out[chip] = path
     return out
+
+
+def _gdb_arg(p) -> None:
+    p.add_argument("--gdb", action="append", metavar="CHIP[=PORT]",
+                   help="a gdb server for CHIP on 127.0.0.1:PORT (default 1234 + its place: gateway 1234, "
+                        "rim_fl 1236); the chip waits for avr-gdb at its reset vector (docs/debugging.md)")
+
+
+def _say_gdb(bench: Bench) -> None:
+    for chip, port in bench.gdb_ports.items():
+        print(f"{chip} waits for avr-gdb: {gdb_command_line(port, bench.images[chip])}",
+              file=sys.stderr, flush=True)
 
 
 def _live_args(p) -> None:
@@ -130,6 +144,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="pace the bench to the wall clock and bridge its CAN bus (default socketcan vcan0)")
     _live_args(s)
     s.add_argument("--json", action="store_true", help="status: the state as JSON (ptys, live stats)")
+    _gdb_arg(s)
 
     lv = parser("live", help="the live pacer: pace a running bench, bridge its CAN bus")
     lv.add_argument("--socket", default=None, help="the bench's socket (default: the one of make flash-sim)")
@@ -149,6 +164,7 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--pcap", metavar="FILE", help="the air as pcap for Wireshark (IEEE 802.15.4 TAP), and "
                                                   "beside it FILE's stem + .wireshark/, the key and address "
                                                   "tables that check the MICs (docs/radio_protocol.md)")
+    _gdb_arg(t)
 
     i = parser("inspect", help="DBC-driven view of a CAN bus or a log file")
     i.add_argument("log", nargs="?", help="a log file (any python-can format); else a live bus")
@@ -174,6 +190,7 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--report", metavar="DIR", help="plots, VCD, the CAN log and the air capture into DIR "
                                                    "(several scenarios: DIR/<name>/)")
     r.add_argument("--junit", metavar="FILE", help="JUnit XML, one test case per scenario (for CI)")
+    _gdb_arg(r)
 
     bm = parser("benchmark", help="bench speed, the simavr baseline, throughput, latency")
     bm.add_argument("--json", metavar="OUT", help="write the figures here")
@@ -181,6 +198,8 @@ def main(argv: list[str] | None = None) -> int:
 
     from .sweep import cli as sweep_cli
     sweep_cli.add_parser(sub)
+    sub.choices["sweep"].epilog = EPILOGS["sweep"]
+    sub.choices["sweep"].formatter_class = argparse.RawDescriptionHelpFormatter
 
     te = parser("tester", help="send an authenticated TST_Command and show the gateway's answer")
     te.add_argument("command", choices=["selftest", "arm", "disarm", "reset-counters", "set-calibration"],
@@ -207,7 +226,7 @@ def main(argv: list[str] | None = None) -> int:
                 st = sim.start(_images(args.image), args.quantum_cyc, pty=not args.no_pty, live=args.live,
                                can_interface=args.can_interface, can_channel=args.can_channel,
                                can_bitrate=args.can_bitrate, time_scale=args.time_scale,
-                               step_ms=args.step_ms)
+                               step_ms=args.step_ms, gdb=parse_gdb_option(args.gdb))
                 print(sim.describe(st))
             elif args.action == "stop":
                 sim.stop(quiet=args.quiet)
@@ -276,7 +295,9 @@ def _trace(args) -> int:
         if path:
             check_output_file(path, opt)
     log = air = None
-    with Bench(_images(args.image), keep_events=False) as b, contextlib.ExitStack() as stack:
+    gdb = parse_gdb_option(args.gdb)
+    with Bench(_images(args.image), keep_events=False, gdb=gdb) as b, contextlib.ExitStack() as stack:
+        _say_gdb(b)
         if args.can_log:
             from .buslog import BusLog
             log = stack.enter_context(BusLog(b, args.can_log))
@@ -354,6 +375,7 @@ def _tester(args) -> int:
 
 def _run(args) -> int:
     from . import runs
+    args.on_bench = _say_gdb
     return runs.main(args)
 
 

@@ -98,7 +98,8 @@ def mark_partial(report_dir: Path) -> list[str]:
     return out
 
 
-def run_one(path: Path, report_dir: Path | None, progress=None) -> dict:
+def run_one(path: Path, report_dir: Path | None, progress=None, gdb: dict | None = None,
+            on_bench=None) -> dict:
     """Run one scenario; on KeyboardInterrupt, raise Interrupted carrying the partial summary."""
     from . import cosim
 
@@ -112,7 +113,7 @@ def run_one(path: Path, report_dir: Path | None, progress=None) -> dict:
 
     t0 = time.perf_counter()
     try:
-        return cosim.run(sc, report_dir=report_dir, progress=track)
+        return cosim.run(sc, report_dir=report_dir, progress=track, gdb=gdb, on_bench=on_bench)
     except KeyboardInterrupt:
         summary = {"scenario": sc.name, "complete": False, "virtual_time_s": round(reached[0], 6),
                    "duration_s": sc.duration_s, "wall_time_s": round(time.perf_counter() - t0, 3),
@@ -177,7 +178,10 @@ def one_line(s: dict) -> str:
 
 
 def main(args) -> int:
+    from .bench import parse_gdb_option
     files = scenario_files(args.scenario)
+    gdb = parse_gdb_option(getattr(args, "gdb", None))    # --gdb: each run's chips wait for avr-gdb
+    on_bench = getattr(args, "on_bench", None)
     for f in files:                           # every file checked before the first runs
         scenario.load(f)
     if args.json:
@@ -209,7 +213,7 @@ def main(args) -> int:
                 task = bar.add_task(name, total=scenario.load(f).duration_s)
                 progress = lambda t, end, task=task: bar.update(task, completed=t)  # noqa: E731
             try:
-                s = run_one(f, report, progress)
+                s = run_one(f, report, progress, gdb=gdb, on_bench=on_bench)
             except Interrupted as exc:
                 summaries.append(exc.summary)
                 interrupted = True

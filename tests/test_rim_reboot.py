@@ -4,12 +4,14 @@ The chain: gw_trigger (gateway) -> SPI -> transmitter -> 802.15.4 -> four rims, 
 in test_trigger_chain.py. T is the end of the TRIGGER's SPI frame.
 
 Point 1: rim FL's power is cut for 1 ms at T + d (d from -300 ms to +0.5 ms) or for
-50 ms. After its reboot its replay floor is its persisted ceiling, up to one
-reservation block (RADIO_RX_RESERVE_BLOCK) above the transmitter's counter, and it
-refuses new counters until its first reservation is written (8 EEPROM bytes of
-3.4 ms, each started from the 1 ms tick: <= 8 x 4 ms = 32 ms). Required: FL opens
-within a few reservation times of its boot, here <= BOOT_TO_VALVE_MAX_MS, while
-the other three open from the burst (first copy: < NO_LOSS_VALVE_MAX_US).
+50 ms. After its reboot its replay floor lies up to one reservation block
+(RADIO_RX_RESERVE_BLOCK) above the transmitter's counter; it programs one boot mark
+(one EEPROM byte, 3.4 ms) and may then accept the 64 counters above that floor, and
+announces the floor in a status frame; the transmitter takes that rim's counters from
+an upper lane (the other rims keep theirs). Required: FL opens within
+BOOT_TO_VALVE_MAX_MS of its power returning, while the other three open from the
+burst (< NO_LOSS_VALVE_MAX_US; + one ACK of 0.55 ms when FL's announcement comes
+just before the trigger).
 
 Point 2: a power cut 3 or 10 ms after FL's valve opened: the rim drives the valve
 again at its boot from its EEPROM latch, within the boot time (< 5 ms here: UART
@@ -26,9 +28,12 @@ BOOT_S = 0.5
 TRIGGER_FRAME_BYTES = 8
 SETTLE_S = 0.3
 NO_LOSS_VALVE_MAX_US = 4000
-# the reservation (<= 32 ms, see above) + one unicast round of the transmitter
-# (a unicast with its ACK 1.5 ms + the confirmation wait, <= 13 ms) + margin
-BOOT_TO_VALVE_MAX_MS = 50.0
+# power-on to main (banner, configuration: ~3.5 ms) + the mark (3.4 ms, started and
+# seen from the 1 ms tick: <= 5.4 ms) + the announcement (CSMA-CA <= 2.2 ms, 1.66 ms on
+# air, ACK 0.55 ms) + the transmitter's unicast (seal 0.6 ms, 1.1 ms on air, the MIC
+# check 0.4 ms) = 15.4 ms; + the siblings' confirmations of the burst when the boot
+# falls into their slots (CSMA-CA defers to them: up to 2 x 2.2 ms) = 19.8 ms
+BOOT_TO_VALVE_MAX_MS = 20.0
 LATCH_REDRIVE_MAX_MS = 5.0
 CUT_OFFSETS_MS = [-300, -100, -30, -10, -3, -1, 0, 0.5]
 
@@ -148,3 +153,30 @@ def test_a_rim_that_stays_dead_is_tried_until_the_window_closes(lag_cyc):
     print(f"\nFL dead: {len(to_fl)} unicasts to it, the last at {ms(to_fl[-1] - r['t_trig']):.1f} ms; "
           f"gave up at {t_gave_up_ms:.1f} ms")
     assert len(to_fl) >= 50 and late, len(to_fl)
+
+
+def test_a_rebooted_rim_that_cannot_be_heard_is_resynchronised_blind(lag_cyc):
+    """FL reboots 10 ms before T and nothing it sends reaches the transmitter (its
+    announcement, confirmations and ACKs lost: air_link loss 1): after RESYNC_AFTER_TRIES
+    (3) unconfirmed unicasts the transmitter takes FL's floor as (counter at T) + 4096,
+    above any floor a reboot can leave (docs/radio_protocol.md 4), and FL opens once its
+    reservation (~32 ms after its boot) covers that: within BLIND_MAX_MS of T (the
+    unicast phase from 20 ms; 3 tries unanswered, each 4 attempts of ~3.2 ms (CSMA-CA,
+    1.1 ms on air, the 0.86 ms ACK wait) + a confirmation wait of <= 8 ms = ~21 ms; the
+    4th try's first attempt ~2 ms: ~85 ms)."""
+    BLIND_MAX_MS = 100.0
+    with Bench({"gateway": paths.test_image("gw_trigger")}) as b:
+        b.air_link("rim_fl", "transmitter", loss=1)
+        t_send = round(SEND_AT_S * F_CPU_HZ)
+        b.run_until(t_cyc=t_send + lag_cyc - round(0.010 * F_CPU_HZ))
+        b.power_cut("rim_fl", 0.001)
+        b.run_until(t_cyc=t_send)
+        n0 = len(b.events)
+        b.uart_send("gateway", b"trigger\n")
+        b.run(0.3)
+        t_trig = trigger_end(b, n0)
+        rises = [t for t, lv in b.pin_edges("rim_fl", "B5") if lv == 1 and t > t_trig]
+        resync = [l for _, l in b.uart_lines("transmitter") if l.startswith("resync wheel=0")]
+        print(f"\nFL unheard, rebooted at T-10 ms: valve at {ms(rises[0] - t_trig) if rises else None} ms, {resync}")
+        assert resync
+        assert rises and ms(rises[0] - t_trig) <= BLIND_MAX_MS

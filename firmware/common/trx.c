@@ -30,6 +30,12 @@ static volatile bool frame_open;
 static volatile bool frame_ami;
 static volatile uint16_t filt_addr;
 static volatile uint16_t filt_fcs;
+/* After a frame that asked for an ACK the radio sends it 192 us later
+ * (aTurnaroundTime) and stays BUSY_RX_AACK until it is out (datasheet 8266
+ * 9.4.2.4.2, Figure 9-11): BUSY_RX_AACK with no frame open (its RX_END has
+ * come, no new RX_START) is that ACK, and a state change meanwhile must wait
+ * (on the bench a PLL_ON then put the next frame on air over the ACK). */
+#define BUSY_RX_AACK_STATE      0x11u
 
 uint8_t trx_state(void)
 {
@@ -95,7 +101,11 @@ bool trx_rx_aack_on(void)
 
 bool trx_tx_aret_on(uint8_t frame_retries, uint8_t csma_retries)
 {
-    if (trx_state() != PLL_ON && !trx_goto(CMD_PLL_ON, PLL_ON)) {
+    uint8_t st = trx_state();
+    for (uint16_t i = 0; st == BUSY_RX_AACK_STATE && !frame_open && i < TRX_STATE_POLLS_MAX; i++) {
+        st = trx_state();       /* the automatic ACK is on its way (<= 0.55 ms) */
+    }
+    if (st != PLL_ON && !trx_goto(CMD_PLL_ON, PLL_ON)) {
         return false;
     }
     XAH_CTRL_0 = (uint8_t)((frame_retries << MAX_FRAME_RETRIES_SHIFT)

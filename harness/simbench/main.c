@@ -127,9 +127,17 @@ static void bench_logger(avr_t *avr, const int level, const char *format, va_lis
 		chip_fail(c, CHIP_CRASHED, "%s", clean);
 	} else if (c && c->bench == &the_bench && level == LOG_WARNING && !from_gdb
 			&& simavr_false_timer_warning(avr, c, clean)) {
-		if (the_bench.log)
+		/* once per chip: every boot writes it again, and a log that grows with
+		 * each reset is what filled the campaign's pipe (issue 13 point 8) */
+		static unsigned char noted[BENCH_MAX_CHIPS];
+		if (the_bench.log && !noted[c->index]) {
+			noted[c->index] = 1;
+			enum bench_activity was = watchdog_activity(ACT_LOG_WRITE);
 			fprintf(the_bench.log, "simavr[%d]: %s (%s: the timer's clock is stopped, simavr "
-					"decodes the mode only when it starts; not a fault)\n", level, clean, c->name);
+					"decodes the mode only when it starts; not a fault; said once per chip)\n",
+					level, clean, c->name);
+			watchdog_activity(was);
+		}
 	} else if (c && c->bench == &the_bench && level == LOG_WARNING && !from_gdb) {
 		char esc[2100];
 		json_escape(esc, sizeof esc, clean, o);

@@ -8,7 +8,7 @@
  * Input: byte 0: the wheel (bits 0-1); then events, op & 7 =
  *   0 a frame sealed here (radio_seal with the vehicle key): counter step
  *     s (int8; x 1024 when op bit 4 is set), payload type (trigger, poll,
- *     disarm, sync, other), event, wheel mask, copies, destination
+ *     disarm, a rim's status, other), event, wheel mask, copies, destination
  *     (broadcast, this rim, another rim), op bit 5: sealed with a wrong key
  *   1 the last sealed frame with one byte changed (index, xor), its FCS
  *     recomputed (a changed FCS byte: reported bad, as the radio would)
@@ -252,8 +252,8 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
                 plen = radio_disarm_encode(payload, mask);
                 break;
             case 3:
-                payload[0] = RADIO_PT_SYNC;
-                plen = RADIO_SYNC_BYTES;
+                payload[0] = RADIO_PT_RIM_STATUS;     /* a rim's own status: not for a rim */
+                plen = RADIO_STATUS_BYTES;
                 break;
             default:
                 payload[0] = event;

@@ -37,7 +37,7 @@ BENCH_SRC    := $(sort $(wildcard $(BENCH_DIR)/*.c))
 BENCH_HDR    := $(wildcard $(BENCH_DIR)/*.h)
 BENCH_CFLAGS := -std=gnu11 -O2 -g -Wall -Wextra -Werror
 
-.PHONY: all deps apt-deps venv firmware simbench bench benchmark benchmark-quick profile flash-sim stop-sim sim-status test vcan guest test-live \
+.PHONY: all deps apt-deps venv firmware simbench test-slow bench benchmark benchmark-quick profile flash-sim stop-sim sim-status test vcan guest test-live \
         clean distclean
 
 all: firmware simbench
@@ -122,8 +122,14 @@ sim-status: venv
 
 # on every core (pytest-xdist); TEST_JOBS=0 runs it in one process, TEST_JOBS=N in N
 TEST_JOBS    ?= auto
+# make test-slow: the tests that build or start something of their own (the
+# distributed sweep's dask scheduler and workers, the fuzz targets, the 50 ms DBC
+# firmware), kept out of make test's 5 minutes; .ci/run runs both.
 test: deps firmware simbench
-	@$(PY) -m pytest -n $(TEST_JOBS) --dist loadgroup
+	@$(PY) -m pytest -n $(TEST_JOBS) --dist loadgroup -m "not slow"
+
+test-slow: deps firmware simbench
+	@$(PY) -m pytest -n $(TEST_JOBS) --dist loadgroup -m slow
 
 # The QEMU guest with real SocketCAN (vcan0) for tests/live: a Debian kernel
 # and a busybox initramfs in build/guest (docs/guest.md). Quick once built.

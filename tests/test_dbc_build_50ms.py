@@ -16,6 +16,8 @@ from harness import cosim, dbc, oracle, paths, scenario
 from harness.bench import Bench
 from harness.timing_campaign import PROCESSING_BUDGET_S, bus_frames
 
+pytestmark = pytest.mark.slow       # make test-slow (a build / a cluster of its own)
+
 CYCLE_MS = 50
 SCENARIO = """
 name = "ccrs_60_sns_dbc"

@@ -25,8 +25,9 @@ FUZZ = paths.ROOT / "fuzz"
 BUILD = paths.BUILD / "fuzz"
 RUNS = 3000                     # executions per target in the suite (make fuzz runs longer)
 
-pytestmark = pytest.mark.skipif(shutil.which("clang") is None,
-                                reason="clang is not installed (make deps installs clang and libclang-rt-14-dev)")
+pytestmark = [pytest.mark.slow,
+              pytest.mark.skipif(shutil.which("clang") is None,
+                                 reason="clang is not installed (make deps installs clang and libclang-rt-14-dev)")]
 
 
 def targets() -> list[str]:

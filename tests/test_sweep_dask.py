@@ -58,7 +58,8 @@ def what(rows: list[dict]) -> list[dict]:
     return [{k: v for k, v in r.items() if k not in WHERE} for r in rows]
 
 
-pytestmark = pytest.mark.xdist_group("sweep_dask")      # one worker: the embedded sweep runs once
+pytestmark = [pytest.mark.xdist_group("sweep_dask"),     # one worker: the embedded sweep runs once
+              pytest.mark.slow]                        # make test-slow (a cluster of its own)
 
 
 @pytest.fixture(scope="module")

@@ -1,5 +1,5 @@
 """Pneumatics of the two-chamber rim: tyre and second chamber, linked by a valve or a
-burst disc (reference: ../shared/reference/pneumatics.md; seed 4.3, Eq. 4.4).
+burst disc (docs/plant.md "Rim pneumatics"; seed 4.3, Eq. 4.4; ISO 6358-1).
 
 * Two closed rigid volumes of ideal gas (air). ``thermo="isothermal"``: both at the wall
   temperature throughout. ``thermo="adiabatic"``: no heat exchange; energy balance of an

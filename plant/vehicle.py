@@ -52,7 +52,7 @@ _ATOL = 1e-9
 #: a contact or a brake-demand kink ends it earlier)
 LOOKAHEAD_S = 30.0
 
-#: the seed's braking tests (copy of ../shared/reference/braking_tests.csv)
+#: the seed's braking tests, one row per run (Tables 5.1-5.4 and 5.6-5.7 of the thesis)
 BRAKING_TESTS_CSV = Path(__file__).resolve().parent / "data" / "braking_tests.csv"
 
 

@@ -3,7 +3,7 @@ collisions, loss, bit errors, channels, determinism.
 
 Figures from IEEE 802.15.4-2006 (O-QPSK 2.4 GHz: 16 us a symbol, SHR 5 bytes + PHR
 1 byte before the PSDU, aUnitBackoffPeriod 20 symbols, CCA 8 symbols, unslotted
-CSMA-CA 7.5.1.4) and /work/shared/reference/timing.md.
+CSMA-CA 7.5.1.4) and the radio timing of docs/radio_protocol.md.
 """
 from __future__ import annotations
 

@@ -12,7 +12,7 @@ delimiter, ACK slot, ACK delimiter and 7 EOF bits). Some values by hand, at
     id 0x555, DLC 8, data 69a56955a59696a5  108 bits (none) = 111 with the 3-bit IFS
     id 0x000, DLC 8, data 000f0f0f0f0f0003  129 bits (21) = 132 with the IFS; the most
                                             stuffed 8-byte frame a search found; the
-                                            bound of ../shared/reference/timing.md is 135
+                                            bound is 34 + 64 + 13 + floor((34 + 64 - 1)/4) = 135 (Davis et al. 2007, with the IFS)
 """
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Rim pneumatics against ../shared/reference/pneumatics.md and closed forms.
+"""Rim pneumatics against the figures of docs/plant.md (seed 4.3, ISO 6358-1) and closed forms.
 
 Convention: the interface is bar gauge (relative to 1.01325 bar); Eq. 4.4 holds in either
 convention as long as both inputs use the same one (case B gives its chamber in absolute

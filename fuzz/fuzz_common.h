@@ -65,4 +65,18 @@ static inline uint8_t fuzz_e2e_p02_crc(const uint8_t *payload, uint8_t len, uint
     return (uint8_t)(reg ^ 0xFFu);
 }
 
+/* CRC-16/CCITT-FALSE (polynomial 0x1021, init 0xFFFF, MSB first), bit by bit:
+ * the trigger link's and the key records' CRC, independent of common/crc16.c. */
+static inline uint16_t fuzz_crc16_ccitt_false(const uint8_t *d, size_t n)
+{
+    uint16_t crc = 0xFFFFu;
+    for (size_t i = 0; i < n; i++) {
+        crc ^= (uint16_t)d[i] << 8;
+        for (int b = 0; b < 8; b++) {
+            crc = (uint16_t)((crc & 0x8000u) ? (crc << 1) ^ 0x1021u : crc << 1);
+        }
+    }
+    return crc;
+}
+
 #endif /* FUZZ_COMMON_H */

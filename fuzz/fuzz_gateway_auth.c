@@ -44,21 +44,9 @@ void fuzz_gw_auth_image(uint8_t *out, size_t n);
 size_t fuzz_gw_auth_image_size(void);
 bool fuzz_gw_auth_store_idle(void);
 
-static uint16_t crc16_ccitt_false_bitwise(const uint8_t *d, unsigned n)
-{
-    uint16_t crc = 0xFFFFu;
-    for (unsigned i = 0; i < n; i++) {
-        crc ^= (uint16_t)d[i] << 8;
-        for (int b = 0; b < 8; b++) {
-            crc = (uint16_t)((crc & 0x8000u) ? (crc << 1) ^ 0x1021u : crc << 1);
-        }
-    }
-    return crc;
-}
-
 static bool key_record_valid(const uint8_t *rec)
 {
-    uint16_t crc = crc16_ccitt_false_bitwise(rec, 18);
+    uint16_t crc = fuzz_crc16_ccitt_false(rec, 18);
     return rec[0] == 'K' && rec[1] == 1u && rec[18] == (uint8_t)(crc >> 8) && rec[19] == (uint8_t)crc;
 }
 

@@ -85,18 +85,6 @@ static const uint8_t eui_base[8] = { 0x00, 0x01, 0x4B, 0x43, 0x54, 0x00, 0x00, 0
 #define PAN             0xCA5Eu
 #define CHANNEL         25u
 
-static uint16_t crc16_ccitt_false_bitwise(const uint8_t *d, unsigned n)
-{
-    uint16_t crc = 0xFFFFu;
-    for (unsigned i = 0; i < n; i++) {
-        crc ^= (uint16_t)d[i] << 8;
-        for (int b = 0; b < 8; b++) {
-            crc = (uint16_t)((crc & 0x8000u) ? (crc << 1) ^ 0x1021u : crc << 1);
-        }
-    }
-    return crc;
-}
-
 /* IEEE 802.15.4 FCS (section 7.2.10): CRC-16, x^16 + x^12 + x^5 + 1, LSB
  * first, init 0 (CRC-16/KERMIT), sent low byte first. */
 static uint16_t crc16_kermit_bitwise(const uint8_t *d, unsigned n)
@@ -122,7 +110,7 @@ static void vehicle(struct vehicle_cfg *c)
     b[5] = (uint8_t)(PAN >> 8);
     memcpy(&b[6], eui_base, 8);
     memcpy(&b[14], vehicle_key, 16);
-    uint16_t crc = crc16_ccitt_false_bitwise(b, VCFG_CRC_COVERED);
+    uint16_t crc = fuzz_crc16_ccitt_false(b, VCFG_CRC_COVERED);
     b[30] = (uint8_t)(crc >> 8);
     b[31] = (uint8_t)crc;
 }

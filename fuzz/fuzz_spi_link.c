@@ -30,25 +30,13 @@
 #include "spi_slave.h"
 #include "trigger_link.h"
 
-static uint16_t crc16_bitwise(const uint8_t *d, unsigned n)
-{
-    uint16_t crc = 0xFFFFu;
-    for (unsigned i = 0; i < n; i++) {
-        crc ^= (uint16_t)d[i] << 8;
-        for (int b = 0; b < 8; b++) {
-            crc = (uint16_t)((crc & 0x8000u) ? (crc << 1) ^ 0x1021u : crc << 1);
-        }
-    }
-    return crc;
-}
-
 /* trigger_link.h's format, independently. */
 static bool frame_ok(const uint8_t *b, unsigned len)
 {
     if (len < 6u || b[0] != TL_START || b[1] < 2u || b[1] > 2u + TL_MAX_PAYLOAD || b[1] + 4u > len) {
         return false;
     }
-    uint16_t crc = crc16_bitwise(&b[1], b[1] + 1u);
+    uint16_t crc = fuzz_crc16_ccitt_false(&b[1], b[1] + 1u);
     return b[2u + b[1]] == (uint8_t)(crc >> 8) && b[3u + b[1]] == (uint8_t)crc;
 }
 
@@ -56,7 +44,7 @@ static void seal(uint8_t *b, uint8_t flen)
 {
     b[0] = TL_START;
     b[1] = flen;
-    uint16_t crc = crc16_bitwise(&b[1], flen + 1u);
+    uint16_t crc = fuzz_crc16_ccitt_false(&b[1], flen + 1u);
     b[2u + flen] = (uint8_t)(crc >> 8);
     b[3u + flen] = (uint8_t)crc;
 }

@@ -295,6 +295,28 @@ def test_after_a_skip_the_next_consecutive_frame_passes(lib):
     assert rx.send("SNS_Object", frame("SNS_Object", 8)) == ACCEPTED
 
 
+def test_a_genuine_early_frame_costs_itself_only(lib):
+    """A sensor frame that comes late and the next on time: the second is
+    sooner than half the cycle, dropped as too early (GWC_TooEarly). Its
+    successor, one counter further, is in sequence: the counter step of the
+    frame the gateway dropped itself is tolerated (it was rejected as a bad
+    counter, and the input invalidated, before; the live HIL dry run lost two
+    frames per early one that way). A forged early frame moves nothing: the
+    genuine next frame, with the forged one's counter, still passes."""
+    rx = Rx(lib)
+    stream(rx, "SNS_Object", start=0, n=3)                          # 0, 1, 2 at 0, 10, 20 ms
+    assert rx.valid(CH_SENSOR)
+    assert rx.send("SNS_Object", frame("SNS_Object", 3), now=24) == rejected("too_early")
+    assert rx.send("SNS_Object", frame("SNS_Object", 4), now=30) == ACCEPTED
+    assert rx.valid(CH_SENSOR) and rx.counters()["bad_counter"] == 0
+    assert rx.send("SNS_Object", frame("SNS_Object", 6), now=40) == rejected("bad_counter")  # a real gap
+    rx2 = Rx(lib)
+    stream(rx2, "SNS_Object", start=0, n=3)
+    assert rx2.send("SNS_Object", frame("SNS_Object", 3), now=21) == rejected("too_early")   # forged
+    assert rx2.send("SNS_Object", frame("SNS_Object", 3), now=30) == ACCEPTED                # genuine
+    assert rx2.valid(CH_SENSOR) and rx2.counters()["bad_counter"] == 0
+
+
 OUT_OF_RANGE = [
     ("SNS_Object", dict(SNS_ObjDistance=250.01)),
     ("SNS_Object", dict(SNS_ObjRelSpeed=140.01)),
@@ -442,7 +464,8 @@ class Model:
         if name in CYCLIC and c["timed"]:
             dt = now - c["ok_ms"]
             if dt < EARLY_SHARE * msg.cycle_time:
-                self.counters["too_early"] += 1         # dropped; nothing else changes
+                self.counters["too_early"] += 1         # dropped; its counter step is tolerated
+                c["early"] = min(c.get("early", 0) + 1, 15)
                 return rejected("too_early")
             if dt > timeout_ms(name):
                 dt = None
@@ -451,10 +474,10 @@ class Model:
             delta = (counter - c["last"]) % 16
             if delta == 0:
                 return self._rej("bad_counter", c)
-            if delta > self.max_delta:
-                c["last"] = counter
+            if delta > min(self.max_delta + c.get("early", 0), 15):
+                c["last"], c["early"] = counter, 0
                 return self._rej("bad_counter", c)
-        c["last"], c["synced"] = counter, True
+        c["last"], c["synced"], c["early"] = counter, True, 0
         raw = msg.decode(data[:dlc], decode_choices=False, scaling=False)
         checked = msg.signals
         if name == "SNS_Object" and raw["SNS_ObjValid"] != 1:

@@ -301,6 +301,9 @@ uint8_t rx_check_frame(struct rx_check *s, uint32_t id, uint8_t flags, uint8_t d
              * (the genuine next frame still follows the last accepted). */
             st->early_t = t_rx;
             st->flags |= RX_CH_FLAG_EARLY_SEEN;
+            if (st->early_drops < RX_MAX_DELTA_LIMIT) {
+                st->early_drops++;
+            }
             return reject(s, RX_CLASS_TOO_EARLY);
         }
         if (dt > (int32_t)cfg->timeout_t) {
@@ -314,7 +317,16 @@ uint8_t rx_check_frame(struct rx_check *s, uint32_t id, uint8_t flags, uint8_t d
     uint8_t steps = (uint8_t)((counter - st->last_counter) & (E2E_P02_COUNTER_MODULO - 1u));
     bool initial = (st->flags & RX_CH_FLAG_SYNCED) == 0u;
     if (!initial) {
-        enum e2e_p02_sequence seq = e2e_p02_check_sequence(st->last_counter, counter, st->max_delta);
+        /* A frame the gateway itself dropped as too early may have been the
+         * sender's (a genuine sensor's late frame followed by an on-time one):
+         * its counter step is tolerated, so one early frame costs one frame, not
+         * also its successor and the input's validity. A forged early frame
+         * moved nothing: the genuine next one is still in sequence. */
+        uint8_t allowed = (uint8_t)(st->max_delta + st->early_drops);
+        if (allowed > RX_MAX_DELTA_LIMIT) {
+            allowed = RX_MAX_DELTA_LIMIT;
+        }
+        enum e2e_p02_sequence seq = e2e_p02_check_sequence(st->last_counter, counter, allowed);
         if (seq == E2E_P02_SEQ_REPEATED) {
             return reject_input(s, st, RX_CLASS_BAD_COUNTER);
         }
@@ -322,12 +334,14 @@ uint8_t rx_check_frame(struct rx_check *s, uint32_t id, uint8_t flags, uint8_t d
             /* Frames were lost: this one is not used, but it carries the
              * sender's current counter, so the next one in sequence is. */
             st->last_counter = counter;
+            st->early_drops = 0u;
             return reject_input(s, st, RX_CLASS_BAD_COUNTER);
         }
     }
     /* The E2E layer accepted the counter: it is the reference from now on,
      * even if the contents fail the range check below. */
     st->last_counter = counter;
+    st->early_drops = 0u;
     st->flags |= RX_CH_FLAG_SYNCED;
 
     if (!decode_and_store(s, ch, data, dlc, dt)) {

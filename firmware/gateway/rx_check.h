@@ -136,6 +136,7 @@ struct rx_channel_state {
     uint16_t jitter_t;          /* mean absolute deviation of the intervals from it [ticks] */
     uint8_t last_counter;       /* its alive counter */
     uint8_t max_delta;          /* 1 + tolerated number of lost frames */
+    uint8_t early_drops;        /* frames dropped as too early since the last accepted counter */
     uint8_t flags;              /* RX_CH_FLAG_* (rx_check.c) */
     uint8_t timing;             /* enum rx_timing, updated by rx_check_poll() */
 };

@@ -371,9 +371,19 @@ def test_bad_input_never_triggers_and_is_counted(rig):
     after = [s for s in rig.frames(COUNTERS, t_bad1 + 0.002)]
     assert before and after, "GW_RejectCounters is sent every 100 ms"
     c0, c1 = (COUNTERS.decode(bytes(x[-1].msg.data)) for x in (before, after))
-    delta = {k: (c1[k] - c0[k]) % 256 for k in ("GWC_WrongDlc", "GWC_BadCrc", "GWC_BadCounter")}
-    assert delta == {"GWC_WrongDlc": sent["short"], "GWC_BadCrc": sent["bad_crc"],
-                     "GWC_BadCounter": sent["repeated"]}, (delta, sent)
+    delta = {k: (c1[k] - c0[k]) % 256 for k in ("GWC_WrongDlc", "GWC_BadCrc", "GWC_BadCounter", "GWC_TooEarly")}
+    # the length and the CRC are checked before the frame's time: exact
+    assert (delta["GWC_WrongDlc"], delta["GWC_BadCrc"]) == (sent["short"], sent["bad_crc"]), (delta, sent)
+    # A tester that is late once and then on time (the guest's, at 0.1x) makes a frame
+    # sooner than half the cycle: dropped as too early before its counter is looked at
+    # (docs/decision.md). That frame is a "repeated" one (counted TooEarly instead), or
+    # the good one before a "repeated" one, whose counter is then in sequence. Either
+    # way each early frame takes at most one from GWC_BadCounter, and adds none; on
+    # the virtual-time bench none is early and the count is exact.
+    early = delta["GWC_TooEarly"]
+    assert sent["repeated"] - early <= delta["GWC_BadCounter"] <= sent["repeated"], (delta, sent)
+    if rig.kind == "sim":
+        assert early == 0 and delta["GWC_BadCounter"] == sent["repeated"], (delta, sent)
     if rig.has_uarts:
         assert "trigger event=" not in rig.uart("gateway")[len(uart_before.get("gateway", "")):]
 

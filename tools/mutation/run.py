@@ -382,6 +382,11 @@ def main() -> int:
                     help="run the survivors of the last run (build/mutation/report.json) again against "
                          "the tests as they are now")
     args = ap.parse_args()
+    missing = [t for t in ("mutate", "analyze_mutants") if not (BIN / t).exists()]
+    if missing:
+        print(f"mutation: {', '.join(missing)} not in {BIN} (universalmutator): "
+              "`make mutation` installs it (pyproject's `mutation` extra)", file=sys.stderr)
+        return 2
     if args.retest:
         prev = json.loads((OUT / "report.json").read_text())
         setup_tree()

@@ -293,6 +293,7 @@ def test_trigger_in_the_band_reaches_the_valves(gw, name, timeline):
     last = acks[-1][1]
     assert all(str(last[f"ACK_Wheel{w}"]) == "Acknowledged" for w in ("FL", "FR", "RL", "RR")), last
     assert last["ACK_TriggerSeq"] == event and last["ACK_RadioRetries"] == 0
+    assert last["ACK_SpiRepeats"] == 0, last        # no fault: the first TRIGGER was taken
     # a rim confirms after its valve opened, and the report is read within the gateway's time-out
     assert ms(max(edges.values()) - t_spi) < last["ACK_Latency"] < 300, (last["ACK_Latency"], edges)
     print(f"{name}: GW_TriggerAck latency {last['ACK_Latency']:.2f} ms, {len(acks)} frame(s)")

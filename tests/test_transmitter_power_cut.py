@@ -36,7 +36,7 @@ import pytest
 
 from harness import paths
 from harness.bench import F_CPU_HZ, Bench
-from tests.test_gateway_decision import CYCLE_S, Drive, approach, band_start, triggers
+from tests.test_gateway_decision import ACK, CYCLE_S, Drive, approach, band_start, gateway_frames, triggers
 
 BOOT_S = 0.1                    # the chain is up (the gateway arms, the rims listen)
 LEAD_FRAMES = 3                 # frames before the band: the E2E receivers are synchronised
@@ -101,6 +101,9 @@ def run_chain(cut_cyc: int | None = None, off_s: float = 0.001, *, cut: bool = T
         assert trig, "no TRIGGER on the SPI"
         t_trig = trig[0][1]
         out = {"t_trig": t_trig, "valve_ms": {}, "triggers": len(trig)}
+        # each GW_TriggerAck with the TRIGGER frames the SPI carried before it
+        out["acks"] = [(m["ACK_SpiRepeats"], sum(1 for _, end, _ in trig if end < t))
+                       for t, m, _ in gateway_frames(b, ACK, trig[0][0])]
         for r in paths.RIMS:
             rises = [t for t, lv in b.pin_edges(r, "B5") if lv == 1 and t > trig[0][0]]
             out["valve_ms"][r] = ms(rises[0] - t_trig) if rises else None
@@ -137,6 +140,9 @@ def check_opened_after_boot(r: dict) -> None:
     # told, with its reason; the ack counts the repeats
     assert any(re.match(r"trigger repeat event=1 why=(no-answer|lost)", l) for _, l in r["gw"]), r["gw"]
     assert any(re.search(r"spi_repeats=[1-9]", l) for _, l in r["gw"] if l.startswith("ack")), r["gw"]
+    # and so does GW_TriggerAck (ACK_SpiRepeats): the TRIGGERs on the SPI before it, less the first
+    assert r["acks"] and all(rep == min(15, sent - 1) for rep, sent in r["acks"]), r["acks"]
+    assert r["acks"][-1][0] >= 1, r["acks"]
     # the repeats that reached the running transmitter were taken once: one burst since its boot
     after_boot = [c for c in r["copies"] if c > r["on_ms"]]
     assert len(after_boot) == 3, r["copies"]

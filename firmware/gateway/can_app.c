@@ -221,10 +221,11 @@ static void load_status(void)
     }
 }
 
-bool can_app_send_trigger_ack(uint8_t wheels, uint8_t seq, uint16_t latency_raw, uint8_t retries)
+bool can_app_send_trigger_ack(const struct gw_ack *ack)
 {
     uint8_t buf[TRIGGER_CHAIN_GW_TRIGGER_ACK_LENGTH];
-    int len = gw_frames_trigger_ack(buf, sizeof buf, wheels, seq, latency_raw, retries, ack_alive_counter);
+    int len = gw_frames_trigger_ack(buf, sizeof buf, ack->wheels, ack->seq, ack->latency_10us,
+                                    ack->retries, ack->spi_repeats, ack_alive_counter);
 
     if (len > 0 && can_send(TX_SLOT_TRIGGER_ACK, TRIGGER_CHAIN_GW_TRIGGER_ACK_FRAME_ID, buf, (uint8_t)len)
                    == CAN_TX_QUEUED) {

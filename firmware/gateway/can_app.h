@@ -12,6 +12,7 @@
 #include <stdint.h>
 
 #include "gw_frames.h"
+#include "gw_link.h"
 #include "rx_check.h"
 
 /* Called for every frame that passed rx_check on channel RX_CH_SENSOR or
@@ -25,7 +26,7 @@ void can_app_init(uint32_t now_ms, const struct gw_decision *status, can_app_inp
 
 /* Queue a GW_TriggerAck (its alive counter and CRC added here); false if
  * its slot is still busy or the controller is bus-off (try again). */
-bool can_app_send_trigger_ack(uint8_t wheels, uint8_t seq, uint16_t latency_raw, uint8_t retries);
+bool can_app_send_trigger_ack(const struct gw_ack *ack);
 
 /* Queue a GW_SelfTest (alive counter and CRC added here); false if its
  * slot is busy or the controller is bus-off (try again). */

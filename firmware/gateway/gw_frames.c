@@ -15,6 +15,7 @@
 #define GW_ACCEPTED_SIGNAL_MASK 0xFFu       /* GW_RxAccepted: modulo 256 */
 
 #define GW_ACK_RETRIES_MAX      15u         /* ACK_RadioRetries: 4 bits */
+#define GW_ACK_SPI_REPEATS_MAX  15u         /* ACK_SpiRepeats: 4 bits */
 
 static const uint8_t status_data_ids[E2E_P02_DATA_ID_COUNT] = TRIGGER_CHAIN_GW_STATUS_E2E_DATA_IDS;
 static const uint8_t ack_data_ids[E2E_P02_DATA_ID_COUNT] = TRIGGER_CHAIN_GW_TRIGGER_ACK_E2E_DATA_IDS;
@@ -67,7 +68,8 @@ int gw_frames_status(uint8_t *out, size_t size, const struct gw_decision *d,
 }
 
 int gw_frames_trigger_ack(uint8_t *out, size_t size, uint8_t wheels, uint8_t seq,
-                          uint16_t latency_raw, uint8_t retries, uint8_t alive_counter)
+                          uint16_t latency_raw, uint8_t retries, uint8_t spi_repeats,
+                          uint8_t alive_counter)
 {
     struct trigger_chain_gw_trigger_ack_t m;
 
@@ -80,6 +82,7 @@ int gw_frames_trigger_ack(uint8_t *out, size_t size, uint8_t wheels, uint8_t seq
     m.ack_trigger_seq = seq;
     m.ack_latency = latency_raw;
     m.ack_radio_retries = retries > GW_ACK_RETRIES_MAX ? GW_ACK_RETRIES_MAX : retries;
+    m.ack_spi_repeats = spi_repeats > GW_ACK_SPI_REPEATS_MAX ? GW_ACK_SPI_REPEATS_MAX : spi_repeats;
 
     int len = trigger_chain_gw_trigger_ack_pack(out, &m, size);
     if (len < (int)E2E_P02_MIN_LENGTH) {

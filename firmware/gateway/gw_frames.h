@@ -42,9 +42,11 @@ int gw_frames_status(uint8_t *out, size_t size, const struct gw_decision *d,
 
 /* GW_TriggerAck: wheel bit w = wheel w acknowledged (FL, FR, RL, RR), the
  * trigger's event number, latency [0.01 ms] (0xFFFF NotAvailable), radio
- * retries (saturated to 15), alive counter and E2E CRC. */
+ * retries and the TRIGGER's repeats over SPI (each saturated to 15), alive
+ * counter and E2E CRC. */
 int gw_frames_trigger_ack(uint8_t *out, size_t size, uint8_t wheels, uint8_t seq,
-                          uint16_t latency_raw, uint8_t retries, uint8_t alive_counter);
+                          uint16_t latency_raw, uint8_t retries, uint8_t spi_repeats,
+                          uint8_t alive_counter);
 
 /* GW_RejectCounters: every rx_check counter, saturated to its signal's width. */
 int gw_frames_counters(uint8_t *out, size_t size, const struct rx_check *rx);

@@ -306,7 +306,7 @@ static void decision_tick(uint32_t now)
     secoc_rx_poll();
     gw_logic_tick(&logic, can_app_inputs(), now);
     if (gw_link_ack_due(&ack)
-        && can_app_send_trigger_ack(ack.wheels, ack.seq, ack.latency_10us, ack.retries)) {
+        && can_app_send_trigger_ack(&ack)) {
         gw_link_ack_sent();
         uart_puts("ack event=");
         uart_put_u32(ack.seq);

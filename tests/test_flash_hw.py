@@ -16,7 +16,11 @@ SPIEN, JTAGEN, CKDIV8 = 0x20, 0x40, 0x80     # high fuse bits 5, 6; low fuse bit
 
 
 def make(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(["make", "-s", "--no-print-directory", "-C", str(paths.ROOT), "flash-hw", *args],
+    # flash-hw builds the firmware first: with the images' own build id, so that a tree
+    # whose `git describe` changed since (a commit or an edit while the suite runs) is not
+    # rebuilt under the tests that run the images beside this one (as conftest does)
+    return subprocess.run(["make", "-s", "--no-print-directory", "-C", str(paths.ROOT), "flash-hw",
+                           f"BUILD_ID={paths.build_id()}", *args],
                           capture_output=True, text=True, timeout=600)
 
 

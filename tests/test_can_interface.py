@@ -223,11 +223,16 @@ def test_python_can_logger_records_the_simulated_bus(tmp_path):
     env = dict(os.environ, TRIGGER_CHAIN_SIM_DIR=str(tmp_path / "nosim"))
     p = subprocess.Popen([sys.executable, "-m", "can.logger", "-i", "simbench", "-f", str(log)],
                          env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and (not log.exists() or log.stat().st_size < 20_000):
-        time.sleep(0.2)
-    p.send_signal(signal.SIGINT)
-    p.communicate(timeout=60)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and (not log.exists() or log.stat().st_size < 20_000):
+            time.sleep(0.2)
+        p.send_signal(signal.SIGINT)
+        p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:    # it did not stop: fail without leaving it (and its bench) running
+            p.kill()
+            p.communicate()
     status = [m for m in can.LogReader(str(log)) if m.arbitration_id == STATUS.frame_id]
     assert len(status) > 20
     gaps = [b.timestamp - a.timestamp for a, b in zip(status, status[1:])]

@@ -20,3 +20,26 @@ def test_a_missing_universalmutator_is_one_line(tmp_path):
     assert "Traceback" not in r.stderr
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "mutate" in lines[0] and "make mutation" in lines[0]
+
+
+def _differential(tmp_path, mutate):
+    src = (ROOT / "firmware/common/decision.c").read_text()
+    m = tmp_path / "decision.mutant.c"
+    m.write_text(mutate(src))
+    return subprocess.run([sys.executable, str(ROOT / "tools/mutation/differential.py"), "--states", "20000", str(m)],
+                          capture_output=True, text=True, cwd=ROOT)
+
+
+def test_the_differential_check_sees_a_changed_verdict(tmp_path):
+    # a touching gap (0) counted as a collision: the criterion's definition is < 0
+    r = _differential(tmp_path, lambda s: s.replace("out->inevitable = best_gap < 0.0f;",
+                                                    "out->inevitable = best_gap < 0.5f;"))
+    assert r.returncode == 0, r.stderr
+    assert "VERDICTS DIFFER" in r.stdout and "state (v, a0" in r.stdout, r.stdout
+
+
+def test_the_differential_check_passes_a_mutant_that_only_costs_time(tmp_path):
+    # the calibration's memo never hit: the same divisions, every call
+    r = _differential(tmp_path, lambda s: s.replace("memo_d_max = cal->d_max_mps2;", "/*memo*/"))
+    assert r.returncode == 0, r.stderr
+    assert "agrees" in r.stdout and "DIFFER" not in r.stdout, r.stdout

@@ -17,7 +17,10 @@ derived independently:
 * the first copy on air from a burst the PREPARE sealed ahead: the TRIGGER's
   SPI frame (8 bytes, 18.9 us each with the 16 us gap: 0.15 ms; the gateway's
   CAN interrupts may stretch it by ~0.03 ms each) plus the transmitter's decode
-  and frame-buffer load (~0.1 ms): under 0.3 ms;
+  and frame-buffer load (~0.1 ms), and when the frame's end meets the
+  transmitter's main loop at work (measured: +0.03 ms on main in 3 of the 8
+  runs, +0.055 ms with the 6-copy burst; the work that grew with the copies
+  is not isolated): under 0.35 ms;
 * a trigger frame on air: 6 octets of SHR and PHR at 250 kb/s (32 us each) and
   the 28-octet PSDU at the chain's 1000 kb/s High Data Rate Mode (8 us each):
   0.416 ms (ATmega128RFA1 datasheet, "High Data Rate Modes");
@@ -29,8 +32,15 @@ derived independently:
 * the loss tail (docs/radio_protocol.md 3): at 10 % loss on every link the
   slowest wheel is on copy 3 or later in 1 - (1 - 0.1^2)^4 = 3.9 % of the
   triggers and beyond copy 3 in 0.4 %, so its p99 is copy 3's time: copy 3's
-  end plus the rim's RX_END-to-PB5 bound within 3.5 ms of the deciding frame,
-  the copies no further apart than their air time and a 0.12 ms turnaround.
+  end plus the rim's RX_END-to-PB5 bound within 3.5 ms of the deciding frame;
+  a rim misses all 6 copies in 0.1^6 = 10^-6 (4 x 10^-6 per trigger, 0.4 % in
+  1000 runs), so the maximum is copy 6's time: its end plus the RX_END-to-PB5
+  bound within 6 ms;
+* the copies' times from the frame and the clock: copy k starts no earlier
+  than k x 0.416 ms (the air time) and no later than k x RADIO_BURST_COPY_PERIOD_US
+  (0.416 ms + the 0.15 ms turnaround bound) after copy 0, the figure the rims
+  place their confirmation slots by;
+* a sample at 10 % loss: every run has all four valves, within the maximum.
 """
 from __future__ import annotations
 
@@ -45,13 +55,16 @@ RUNS = 8
 P99_TARGET_MS, MAX_TARGET_MS = 2.0, 2.2
 TRIGGER_PSDU, PHY_OVERHEAD, OCTET_US, PSDU_OCTET_US = 28, 6, 32, 8
 CRITERION_CHEAPEST_MS = 12843 / F_CPU_HZ * 1e3
-PREPARED_SPI_TO_AIR_MAX_MS = 0.3
+PREPARED_SPI_TO_AIR_MAX_MS = 0.35
 RX_END_TO_VALVE_MAX_MS = 0.35
 PHASE_STEP = 7                  # x 13.7 mm: the deciding frame meets the load at other phases
 SPI_START, SPI_PREPARE, SPI_TRIGGER = 0x7E, 0x50, 0x54
 REPLY_AFTER_POLL_MAX_S = 0.003
-LOSS10_P99_TARGET_MS = 3.5
-COPIES, COPY_TURNAROUND_MAX_MS = 3, 0.12
+LOSS10_P99_TARGET_MS, LOSS10_MAX_TARGET_MS = 3.5, 6.0
+COPIES, COPY_TURNAROUND_MAX_MS = 6, 0.15     # firmware/common/radio_proto.h RADIO_BURST_*
+AIR_MS = (PHY_OVERHEAD * OCTET_US + TRIGGER_PSDU * PSDU_OCTET_US) / 1000
+COPY_PERIOD_MAX_MS = AIR_MS + COPY_TURNAROUND_MAX_MS
+LOSS10_RUNS = (2, 5, 8)         # of the benchmark's sample; see test_the_10_percent_loss_sample
 
 
 def run_once(k: int) -> tuple[dict, list]:
@@ -130,16 +143,47 @@ def test_the_air_is_free_when_the_trigger_comes(runs):
         assert all(int(e.fields["t0"]) - t_sealed < REPLY_AFTER_POLL_MAX_S * F_CPU_HZ for e in window)
 
 
-def test_copy_3_within_the_10_percent_loss_p99_target(runs):
-    air_ms = (PHY_OVERHEAD * OCTET_US + TRIGGER_PSDU * PSDU_OCTET_US) / 1000
+def burst(events: list) -> tuple[int, list]:
+    """The deciding sensor frame's end and the burst's copies (cycles)."""
+    t_spi = spi_frame_start(events, SPI_TRIGGER)
+    deciding = [e for e in events if e.chip == "can" and e.kind == "frame"
+                and e.fields.get("src") == "sensor" and e.t_cyc <= t_spi][-1]
+    copies = [e for e in events if e.chip == "air" and e.kind == "frame"
+              and e.fields["src"] == "transmitter" and int(e.fields["t0"]) >= t_spi][:COPIES]
+    assert [int(e.fields["len"]) for e in copies] == [TRIGGER_PSDU] * COPIES
+    return deciding.t_cyc, copies
+
+
+def test_the_copies_times_follow_the_frame_and_the_clock(runs):
     ms = 1000 / F_CPU_HZ
     for s, events in runs:
-        t_spi = spi_frame_start(events, SPI_TRIGGER)
-        deciding = [e for e in events if e.chip == "can" and e.kind == "frame"
-                    and e.fields.get("src") == "sensor" and e.t_cyc <= t_spi][-1]
-        copies = [e for e in events if e.chip == "air" and e.kind == "frame"
-                  and e.fields["src"] == "transmitter" and int(e.fields["t0"]) >= t_spi][:COPIES]
-        assert [int(e.fields["len"]) for e in copies] == [TRIGGER_PSDU] * COPIES
+        _, copies = burst(events)
+        t0 = int(copies[0].fields["t0"])
+        for k, e in enumerate(copies):
+            assert (e.t_cyc - int(e.fields["t0"])) * ms == pytest.approx(AIR_MS, abs=1e-3)
+            assert k * AIR_MS <= (int(e.fields["t0"]) - t0) * ms <= k * COPY_PERIOD_MAX_MS
         for a, b in zip(copies, copies[1:]):
             assert (int(b.fields["t0"]) - a.t_cyc) * ms <= COPY_TURNAROUND_MAX_MS
-        assert (copies[-1].t_cyc - deciding.t_cyc) * ms + RX_END_TO_VALVE_MAX_MS <= LOSS10_P99_TARGET_MS
+
+
+def test_copy_3_within_the_10_percent_loss_p99_target_and_copy_6_within_its_max(runs):
+    ms = 1000 / F_CPU_HZ
+    for s, events in runs:
+        t_deciding, copies = burst(events)
+        assert (copies[2].t_cyc - t_deciding) * ms + RX_END_TO_VALVE_MAX_MS <= LOSS10_P99_TARGET_MS
+        assert (copies[-1].t_cyc - t_deciding) * ms + RX_END_TO_VALVE_MAX_MS <= LOSS10_MAX_TARGET_MS
+
+
+def test_the_10_percent_loss_sample():
+    """Runs of the benchmark's sample at 10 % loss on every link (virtual time): all four
+    valves every run, the slowest within the maximum; the sample has rims that lost
+    copies (a later copy's time), so it is not the no-loss case again."""
+    slowest, later = [], 0
+    for k in LOSS10_RUNS:
+        s = cosim.run(benchmark.latency_scenario(k, loss=0.1))
+        assert s["triggered"] and len(s["latency_ms"]) == 4, s
+        slowest.append(max(s["latency_ms"].values()))
+        later += sum(x > min(s["latency_ms"].values()) + AIR_MS for x in s["latency_ms"].values())
+    print("\n10 % loss, slowest wheel [ms]:", slowest)
+    assert max(slowest) <= LOSS10_MAX_TARGET_MS
+    assert later > 0

@@ -40,6 +40,7 @@ from tests.test_gateway_decision import CYCLE_S, Drive, approach, band_start, tr
 
 BOOT_S = 0.1                    # the chain is up (the gateway arms, the rims listen)
 LEAD_FRAMES = 3                 # frames before the band: the E2E receivers are synchronised
+BURST_COPIES = 6                # firmware/common/radio_proto.h RADIO_BURST_COPIES
 FRAMES = 8                      # the trigger comes with the 5th (the band's 2nd inevitable frame)
 SETTLE_S = 0.06
 AFTER_BOOT_MAX_MS = 2.0 + 0.15 + 0.8 + 1.088 + 0.35
@@ -139,7 +140,7 @@ def check_opened_after_boot(r: dict) -> None:
     assert any(re.search(r"spi_repeats=[1-9]", l) for _, l in r["gw"] if l.startswith("ack")), r["gw"]
     # the repeats that reached the running transmitter were taken once: one burst since its boot
     after_boot = [c for c in r["copies"] if c > r["on_ms"]]
-    assert len(after_boot) == 3, r["copies"]
+    assert len(after_boot) == BURST_COPIES, r["copies"]
 
 
 def test_a_transmitter_cut_at_the_confirming_frame_opens_all_four():
@@ -176,4 +177,4 @@ def test_a_transmitter_cut_after_the_first_copy_leaves_them_open(t_ref):
     r = run_chain(t_ref + round(0.5 * F_CPU_HZ / 1e3), 0.001)
     print(f"\ntransmitter cut at T{r['cut_ms']:+.2f} ms: valves [ms] {r['valve_ms']}")
     assert all(v is not None and v < NO_CUT_MAX_MS for v in r["valve_ms"].values()), r["valve_ms"]
-    assert len([c for c in r["copies"] if c > r["on_ms"]]) == 3, r["copies"]
+    assert len([c for c in r["copies"] if c > r["on_ms"]]) == BURST_COPIES, r["copies"]

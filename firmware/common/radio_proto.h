@@ -59,6 +59,40 @@
 #define RADIO_COPY_COUNT_SHIFT  4u
 #define RADIO_COPY_INDEX_MASK   0x0Fu
 
+/* The burst (docs/radio_protocol.md 3): RADIO_BURST_COPIES broadcast copies
+ * back to back. A rim misses one copy with the link's loss p, all of them
+ * with p^6: 10^-6 at 10 % loss (4 x 10^-6 per trigger of four rims), 7 x
+ * 10^-4 at 30 %. The copy period is an upper bound of the real one: the
+ * frame on air (6 octets of SHR and PHR at 250 kb/s, 32 us each; the PSDU at
+ * the 1000 kb/s High Data Rate Mode, 8 us each: ATmega128RFA1 datasheet,
+ * "High Data Rate Modes") plus the transmitter's TX_END -> next SLPTR
+ * with the copies sealed ahead by the PREPARE (measured on the bench, 8
+ * runs of test_latency: 56-60 us, 117 us after copy 1 while the TRIGGER's
+ * bookkeeping finishes, 141 us when a 1 ms tick's work falls in between).
+ * A burst not sealed ahead (no PREPARE) seals each copy while the one
+ * before is on air and is slower (0.73-1.0 ms a copy): its rims' slots
+ * come early by up to 5 x 0.45 ms, which CSMA-CA absorbs. The rims place
+ * their confirmation slots after the burst's end by it. */
+#define RADIO_BURST_COPIES          6u
+#define RADIO_TRIGGER_PSDU_BYTES    28u     /* 14 header, 4 payload, 8 MIC, 2 FCS */
+#define RADIO_PHY_HEADER_BYTES      6u      /* 4 preamble, 1 SFD, 1 PHR */
+#define RADIO_PHY_HEADER_OCTET_US   32u     /* 250 kb/s */
+#define RADIO_PSDU_OCTET_US         8u      /* 1000 kb/s (trx.h TRX_PSDU_RATE) */
+#define RADIO_TRIGGER_AIR_US        (RADIO_PHY_HEADER_BYTES * RADIO_PHY_HEADER_OCTET_US \
+                                     + RADIO_TRIGGER_PSDU_BYTES * RADIO_PSDU_OCTET_US)  /* 416 */
+#define RADIO_BURST_TURNAROUND_MAX_US 150u
+#define RADIO_BURST_COPY_PERIOD_US  (RADIO_TRIGGER_AIR_US + RADIO_BURST_TURNAROUND_MAX_US) /* 566 */
+/* Wheel w confirms (status frame, reason CONFIRM, CSMA-CA, ACK) at
+ * RADIO_CONFIRM_GUARD_MS + w x RADIO_CONFIRM_SLOT_MS after the burst's end as
+ * the rim computes it from its copy's index: the guard covers the rim's 1 ms
+ * tick, the slot the 46-octet status frame (6 x 32 + 46 x 8 us = 0.56 ms on
+ * air), the turnaround (0.19 ms), its ACK (0.35 ms) and the 1 ms tick's
+ * jitter (3 ms while the status took 1.54 ms at 250 kb/s); a CSMA-CA backoff
+ * (<= 2.24 ms) may make neighbouring slots overlap: CSMA-CA keeps the
+ * frames apart. */
+#define RADIO_CONFIRM_GUARD_MS      1u
+#define RADIO_CONFIRM_SLOT_MS       2u
+
 struct radio_trigger {
     uint8_t event;
     uint8_t wheel_mask;

@@ -6,6 +6,7 @@
 #include "board.h"
 #include "gw_frames.h"
 #include "gw_link.h"
+#include "radio_proto.h"
 #include "spi_master.h"
 #include "tick.h"
 #include "trigger_link.h"

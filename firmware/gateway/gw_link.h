@@ -53,7 +53,7 @@
  * to collision at which the criterion fires at urban speeds (the brake's
  * t_dead + t_ramp = 0.25 s with the defaults, gw_cal.h) with margin. */
 #define GW_DECISION_WINDOW_MS       500u
-#define GW_TX_BURST_COPIES          3u      /* transmitter's broadcast copies (radio_protocol.md 3) */
+#define GW_TX_BURST_COPIES          RADIO_BURST_COPIES  /* transmitter's broadcast copies (radio_proto.h) */
 
 /* One GW_TriggerAck's content. */
 struct gw_ack {

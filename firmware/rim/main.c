@@ -44,13 +44,13 @@
 /* Replies to stale polls (a replayed poll is authentic): at most one per
  * this interval, so replaying polls cannot keep a rim on air. */
 #define STALE_REPLY_GAP_MS      50u
-/* Confirmation slot after a burst: the transmitter's copies follow each other
- * within 1.2 ms (1088 us on air + sealing at 250 kb/s; at the chain's 1000
- * kb/s, trx.h, 416 us + 60-115 us: the slot comes later than it must, never
- * during a copy); wheel w answers in slot w. */
-#define BURST_COPY_PERIOD_US    1200u
-#define CONFIRM_SLOT_MS         3u      /* status 1.54 ms + turnaround 0.19 + ACK 0.35 + 1 ms tick jitter */
-#define CONFIRM_GUARD_MS        1u
+/* Confirmation slot after a burst (radio_proto.h): the copies' rest at
+ * RADIO_BURST_COPY_PERIOD_US each (an upper bound of the real period: the
+ * slot never begins during a copy), rounded up to the ms, the guard for our
+ * 1 ms tick, then wheel w in slot w. */
+#define BURST_COPY_PERIOD_US    RADIO_BURST_COPY_PERIOD_US
+#define CONFIRM_SLOT_MS         RADIO_CONFIRM_SLOT_MS
+#define CONFIRM_GUARD_MS        RADIO_CONFIRM_GUARD_MS
 #define TX_CTR_BLOCK            256ul
 #define TX_CTR_LOW_WATER        128ul
 /* The own counter's share of a boot mark (rim_logic.h): status frames this
@@ -63,6 +63,14 @@
  * after BOOT_ANNOUNCE_RETRY_MS when it got no ACK. */
 #define BOOT_ANNOUNCE_TRIES     5u
 #define BOOT_ANNOUNCE_RETRY_MS  10u
+/* The announcement waits this long after the radio is up and after any
+ * frame heard: a burst's copies go out without CSMA-CA, an announcement
+ * between two of them (its CCA falls into their turnaround, 0.06-0.6 ms) is
+ * sent over by the next copy and lost, and the next try is
+ * BOOT_ANNOUNCE_RETRY_MS away (test_rim_reboot, the cut at T-3 ms: 8.5 ms
+ * with a 3-copy burst, 58 ms with 6 copies without the wait). 2 ticks:
+ * > 1 ms, longer than any gap between copies. */
+#define ANNOUNCE_QUIET_MS       2u
 #define TRAC_SUCCESS_CODE       0u
 #define US_PER_MS               1000u
 
@@ -83,6 +91,7 @@ static uint32_t own_next;
 static uint32_t own_boot_top;       /* own counters this boot's mark covers: < this */
 static uint8_t announce_tries;      /* boot announcements left */
 static bool announce_tx;            /* the announcement is on air */
+static bool acked_status_tx;        /* a status frame with an ACK request is on air */
 static uint32_t announce_at_ms;
 static uint8_t mac_seq;
 static bool fired;
@@ -208,6 +217,7 @@ static bool send_status(uint8_t reason, uint8_t how)
     own_next++;
     trx_tx_start(psdu, n);
     tx_busy = true;
+    acked_status_tx = !poll_reply;
     return true;
 }
 
@@ -245,6 +255,10 @@ static void on_frame(const uint8_t *psdu, uint8_t len, bool crc_ok)
     struct radio_trigger t;
     enum radio_verdict v;
     enum rim_action a = rim_logic_frame(&logic, psdu, len, crc_ok, &t, &v);
+
+    if (announce_tries && !tick_reached(announce_at_ms, tick_now_ms() + ANNOUNCE_QUIET_MS)) {
+        announce_at_ms = tick_now_ms() + ANNOUNCE_QUIET_MS;    /* a burst may be on air */
+    }
 
     if (a == RIM_POLLED) {
         if (send_status(reply_reason, STATUS_POLL_REPLY)) {
@@ -465,12 +479,18 @@ int main(void)
                 (void)trx_rx_aack_on();
                 if (announce_tx) {
                     announce_tx = false;
-                    if (trac == TRAC_SUCCESS_CODE) {
-                        announce_tries = 0;     /* the transmitter has it */
-                    } else {
+                    if (trac != TRAC_SUCCESS_CODE) {
                         announce_at_ms = tick_now_ms() + BOOT_ANNOUNCE_RETRY_MS;
                     }
                 }
+                if (acked_status_tx && trac == TRAC_SUCCESS_CODE) {
+                    /* the transmitter has our floor (every status frame
+                     * carries it: a REJECT notice after a boot is its
+                     * announcement, and a second one would keep our radio
+                     * deaf through its CSMA-CA when the unicast comes) */
+                    announce_tries = 0;
+                }
+                acked_status_tx = false;
             }
         }
         if (ev & EVENT_TICK) {

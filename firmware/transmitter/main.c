@@ -64,8 +64,20 @@
 #define SPI_COMPLEMENT_MASK     0xFFu
 
 /* Delivery (see the header comment and docs/radio_protocol.md). */
-#define TX_BURST_COPIES         3u
-#define CONFIRM_WINDOW_MS       20u     /* 4 rim slots of 3 ms after the burst + CSMA + margin */
+#define TX_BURST_COPIES         RADIO_BURST_COPIES
+/* A wheel's confirmation slot (radio_proto.h) is over this long after its
+ * nominal end as the transmitter counts it from the last copy's TX_END: the
+ * rim's rounding of the copies' rest up to the ms (1 ms), the copy period's
+ * bound above the real one (5 x 0.1 ms), its CSMA-CA backoff (<= 7 x 320 us
+ * = 2.24 ms) and our own tick (1 ms): 4.7 ms, of which the slot's 1 ms tick
+ * jitter is already in RADIO_CONFIRM_SLOT_MS (test_latency, run 35 with a
+ * margin of 2 ms: the last rim's confirmation came 10.3 ms after the burst,
+ * into the unicast meant for it). The unicast phase begins when all four
+ * slots are over, 13 ms after the burst (the fixed confirmation window was
+ * 20 ms). A confirmation later than that costs one harmless unicast (the
+ * rim's trigger path is idempotent: the valve is open, the latch set, it
+ * confirms again). */
+#define CONFIRM_SLOT_MARGIN_MS  4u
 #define UNICAST_CONFIRM_MS      5u
 #define UNICAST_BACKOFF_STEP_MS 1u      /* + per attempt to that rim ... */
 #define UNICAST_BACKOFF_MAX_MS  8u      /* ... up to this: ~80 attempts per rim in a 1 s window */
@@ -127,6 +139,9 @@ static uint16_t dlv_t0;             /* Timer3 at the command's SS edge */
 static uint32_t dlv_start_ms;
 static uint32_t dlv_deadline_ms;
 static uint8_t burst_index;
+static uint32_t burst_end_ms;       /* the last copy's TX_END: the slots count from it */
+static uint8_t dlv_due_now;         /* wheels whose unicast is due whatever their slot */
+static bool dlv_in_slots;           /* after the burst, before the first unicast */
 static uint8_t unicast_wheel;
 static uint8_t unicast_tries[TL_WHEELS];
 static uint32_t dlv_first_ctr;      /* next_counter at the TRIGGER */
@@ -279,7 +294,7 @@ static uint8_t seal_trigger(uint8_t *psdu, uint16_t dst, bool unicast, uint8_t e
     uint8_t payload[RADIO_TRIGGER_BYTES];
     struct radio_trigger t = {
         .event = event, .wheel_mask = mask,
-        .copies = unicast ? 0u : TX_BURST_COPIES, .copy_index = unicast ? 0u : copy_index,
+        .copies = unicast ? RADIO_COPY_UNICAST : TX_BURST_COPIES, .copy_index = unicast ? 0u : copy_index,
     };
     struct f154_tx h = { .ack_request = unicast, .seq = mac_seq++, .pan = vcfg_pan(&cfg),
                          .dst = dst, .src = RADIO_TX_SHORT_ADDR, .sec_level = RADIO_SEC_LEVEL,
@@ -288,15 +303,16 @@ static uint8_t seal_trigger(uint8_t *psdu, uint16_t dst, bool unicast, uint8_t e
 }
 
 /* The counters of a burst's copies: every copy for all of mask, unless some
- * of its rims need the upper lane: then copy 1 is theirs and copies 0 and 2
- * the others' (the others' first copy keeps its time). */
+ * of its rims need the upper lane: then the odd copies are theirs and the
+ * even ones the others' (the others' first copy keeps its time; each side
+ * has half the burst). */
 static uint8_t copy_ctr_mask(uint8_t mask, uint8_t copy_index)
 {
     uint8_t up = upper_rims(mask);
     if (up == 0u || up == mask) {
         return mask;
     }
-    return copy_index == 1u ? up : (uint8_t)(mask & (uint8_t)~up);
+    return (copy_index & 1u) ? up : (uint8_t)(mask & (uint8_t)~up);
 }
 
 /* Seal the first `copies` frames of the burst now, so that the TRIGGER only
@@ -330,6 +346,31 @@ static void prepare(uint8_t event, uint8_t mask, uint8_t copies)
     prep_valid = true;
 }
 
+/* A burst not sealed ahead (no PREPARE, or a TRIGGER that waited for a
+ * poll's reply): the next copy is sealed while this one is on air (0.42 ms
+ * of the seal's ~0.6 ms), so that the burst is not 6 x (air + seal) long:
+ * the rims' slots, and a rebooting rim's announcement, come after it. */
+static void seal_next_copy(uint8_t mask)
+{
+    uint8_t i = (uint8_t)(burst_index + 1u);
+    bool ours = prep_valid && prep_event == dlv.event && prep_mask == mask;
+    if (i >= TX_BURST_COPIES || (ours && prep_len[i] != 0u)) {
+        return;
+    }
+    if (!ours) {
+        for (uint8_t k = 0; k < TX_BURST_COPIES; k++) {
+            prep_len[k] = 0;
+        }
+        prep_event = dlv.event;
+        prep_mask = mask;
+        prep_first_ctr = next_counter;
+        prep_until_ms = tick_now_ms() + PREPARE_HOLD_MS;
+        prep_valid = true;
+    }
+    prep_len[i] = seal_trigger(prep_psdu[i], F154_BROADCAST_ADDR, false, dlv.event, mask, i,
+                               copy_ctr_mask(mask, i));
+}
+
 /* Seal (or take the prepared copy) and start one trigger frame. */
 static bool send_trigger(uint16_t dst, bool unicast)
 {
@@ -349,7 +390,13 @@ static bool send_trigger(uint16_t dst, bool unicast)
     if (n == 0u) {
         return false;
     }
-    if (!(unicast ? trx_tx_aret_on(TRX_FRAME_RETRIES, TRX_CSMA_RETRIES)
+    /* A rim's first unicast without the hardware's retries: a rim that is
+     * booting cannot ACK, and three retries with their CSMA-CA backoffs keep
+     * our radio deaf for ~12 ms, to its boot announcement too (test_rim_reboot,
+     * the cut at T-1 ms); the round robin repeats it after unicast_wait_ms. */
+    uint8_t retries = unicast && unicast_tries[dst - RADIO_RIM_SHORT_BASE] > 1u
+                    ? TRX_FRAME_RETRIES : TRX_RETRIES_NONE;
+    if (!(unicast ? trx_tx_aret_on(retries, TRX_CSMA_RETRIES)
                   : trx_tx_aret_on(TRX_RETRIES_NONE, TRX_CSMA_OFF))) {
         return false;
     }
@@ -358,13 +405,54 @@ static bool send_trigger(uint16_t dst, bool unicast)
     if (dlv.t_first_tx == TL_TIME_NONE) {
         dlv.t_first_tx = elapsed_units(dlv_t0);
     }
+    if (!unicast) {
+        seal_next_copy(mask);
+    }
     return true;
+}
+
+/* A delivery holds the air and the channel: its copies, the rims'
+ * confirmations, its unicasts. */
+static bool delivery_under_way(void)
+{
+    return dlv.state == TL_DLV_BURST || dlv.state == TL_DLV_CONFIRM || dlv.state == TL_DLV_UNICAST;
+}
+
+/* The end of wheel w's confirmation slot after the burst (radio_proto.h). */
+static uint32_t confirm_slot_end_ms(uint8_t w)
+{
+    return burst_end_ms + RADIO_CONFIRM_GUARD_MS + (uint32_t)(w + 1u) * RADIO_CONFIRM_SLOT_MS
+           + CONFIRM_SLOT_MARGIN_MS;
+}
+
+/* Wheel w may get its unicast: it is due now (it told its floor: REJECT,
+ * BOOT; or no copy went out), or all four slots are over. Not before: a
+ * unicast inside the slots keeps our radio in TX_ARET_ON through its CSMA-CA
+ * and retries, deaf to the confirmations, whose retries keep the channel
+ * busy in turn, and a rim that is booting (deaf until its announcement)
+ * finds the channel busy for its announcement (test_rim_reboot: the cuts
+ * at T-3 and T+0 ms, FL 16-60 ms instead of 8.5-12 ms when the unicast
+ * went as soon as the other rims had confirmed). */
+static bool unicast_due(uint8_t w, uint32_t now)
+{
+    return (dlv_due_now & (1u << w)) || tick_reached(now, confirm_slot_end_ms(TL_WHEELS - 1u));
 }
 
 static void dlv_set_state(uint8_t s)
 {
     dlv.state = s;
     dlv_dirty = true;
+}
+
+/* The burst is over (sent, or not startable): the rims' slots begin. */
+static void confirm_after_burst(void)
+{
+    prep_valid = false;             /* the prepared copies are used */
+    (void)trx_rx_aack_on();
+    dlv_set_state(TL_DLV_CONFIRM);
+    burst_end_ms = tick_now_ms();
+    dlv_deadline_ms = burst_end_ms; /* dlv_next_unicast waits for the slots' end */
+    dlv_in_slots = true;
 }
 
 static void dlv_finish_if_done(void)
@@ -383,9 +471,9 @@ static void burst_start(void)
 {
     go_pending = false;
     if (!send_trigger(F154_BROADCAST_ADDR, false)) {
-        prep_valid = false;
-        dlv_set_state(TL_DLV_CONFIRM);
-        dlv_deadline_ms = tick_now_ms();
+        confirm_after_burst();
+        /* no copy went out: no rim has a slot to wait for */
+        burst_end_ms -= confirm_slot_end_ms(TL_WHEELS - 1u) - burst_end_ms;
     }
 }
 
@@ -415,6 +503,7 @@ static void dlv_start(uint8_t seq, uint8_t event, uint8_t mask, uint16_t t0)
     dlv_start_ms = tick_now_ms();
     burst_index = 0;
     unicast_wheel = 0;
+    dlv_due_now = 0;
     dlv_set_state(TL_DLV_BURST);
     if (poll_active) {
         /* The polled rim is about to answer: seal the burst while it does. */
@@ -433,12 +522,15 @@ static void dlv_start(uint8_t seq, uint8_t event, uint8_t mask, uint16_t t0)
     dlv_close = false;
 }
 
-static void dlv_next_unicast(void)
+/* The next unconfirmed rim whose unicast is due, round robin; with none
+ * due yet, the wait for the next slot's end. */
+static void dlv_next_unicast(uint32_t now)
 {
+    uint8_t waiting = (uint8_t)(dlv.requested & (uint8_t)~dlv.confirmed);
     for (uint8_t k = 0; k < TL_WHEELS; k++) {
         uint8_t w = (uint8_t)((unicast_wheel + k) % TL_WHEELS);
         uint8_t bit = (uint8_t)(1u << w);
-        if ((dlv.requested & bit) && !(dlv.confirmed & bit)) {
+        if ((waiting & bit) && unicast_due(w, now)) {
             unicast_wheel = (uint8_t)((w + 1u) % TL_WHEELS);
             dlv_set_state(TL_DLV_UNICAST);
             if (unicast_tries[w] != UINT8_MAX) {
@@ -466,11 +558,15 @@ static void dlv_next_unicast(void)
             /* Every third attempt to a rim on the other channel: it may
              * judge the primary differently (its jam detection is its own). */
             uint8_t ch = radio_jam_channel(&jam);
-            if (unicast_tries[w] % UNICAST_OTHER_CHANNEL_EVERY == 0u) {
+            if (dlv_due_now & bit) {
+                ch = tuned_ch;      /* it has just been heard here */
+                dlv_due_now &= (uint8_t)~bit;
+            } else if (unicast_tries[w] % UNICAST_OTHER_CHANNEL_EVERY == 0u) {
                 ch = ch == jam.primary ? radio_alt_channel(jam.primary) : jam.primary;
             }
             tune(ch);
             if (send_trigger((uint16_t)(RADIO_RIM_SHORT_BASE + w), true)) {
+                dlv_in_slots = false;
                 return;
             }
             break;
@@ -478,7 +574,10 @@ static void dlv_next_unicast(void)
     }
     (void)trx_rx_aack_on();
     dlv_set_state(TL_DLV_CONFIRM);
-    dlv_deadline_ms = tick_now_ms() + UNICAST_CONFIRM_MS;
+    dlv_deadline_ms = now + UNICAST_CONFIRM_MS;
+    if (!tick_reached(now, confirm_slot_end_ms(TL_WHEELS - 1u))) {
+        dlv_deadline_ms = confirm_slot_end_ms(TL_WHEELS - 1u);  /* the slots' end */
+    }
 }
 
 /* The wait for a unicast's confirmation: longer with every attempt to that
@@ -532,8 +631,7 @@ static void send_poll(uint32_t now)
  * primary turns out jammed during a delivery that is not complete. */
 static void jam_tick(uint32_t now)
 {
-    bool delivering = dlv.state == TL_DLV_CONFIRM || dlv.state == TL_DLV_UNICAST
-                      || dlv.state == TL_DLV_BURST;
+    bool delivering = delivery_under_way();
     if (!radio_ok || !cfg_ok || tx_busy) {
         return;
     }
@@ -572,8 +670,7 @@ static void poll_tick(uint32_t now)
     if (prep_valid && tick_reached(now, prep_until_ms) && dlv.state != TL_DLV_BURST) {
         prep_valid = false;         /* no trigger came: its counters stay unused */
     }
-    bool delivering = dlv.state == TL_DLV_BURST || dlv.state == TL_DLV_CONFIRM
-                      || dlv.state == TL_DLV_UNICAST;
+    bool delivering = delivery_under_way();
     if (poll_active || tx_busy || delivering || prep_valid || !radio_ok || !cfg_ok) {
         return;
     }
@@ -599,10 +696,7 @@ static void on_tx_end(uint8_t trac)
         if (++burst_index < TX_BURST_COPIES && send_trigger(F154_BROADCAST_ADDR, false)) {
             return;
         }
-        prep_valid = false;         /* the prepared copies are used */
-        (void)trx_rx_aack_on();
-        dlv_set_state(TL_DLV_CONFIRM);
-        dlv_deadline_ms = tick_now_ms() + CONFIRM_WINDOW_MS;
+        confirm_after_burst();
         return;
     }
     if (dlv.state == TL_DLV_UNICAST) {
@@ -636,7 +730,7 @@ static void dlv_tick(uint32_t now)
         return;
     }
     if (dlv.state == TL_DLV_CONFIRM && !tx_busy && tick_reached(now, dlv_deadline_ms)) {
-        dlv_next_unicast();
+        dlv_next_unicast(now);
     }
 }
 
@@ -693,13 +787,16 @@ static void on_rx(const uint8_t *psdu, uint8_t len, bool crc_ok)
         poll_done();
     }
     if ((st.reason == RADIO_STATUS_REJECT || st.reason == RADIO_STATUS_BOOT)
-        && (dlv.state == TL_DLV_CONFIRM || dlv.state == TL_DLV_UNICAST)
+        && delivery_under_way()
         && (dlv.requested & (1u << w)) && !(dlv.confirmed & (1u << w))) {
         /* It refused a stale trigger, or has just booted, and told its floor
-         * (its frames come from above it now): that rim next, at once. */
+         * (its frames come from above it now): that rim next, at once (after
+         * the burst, if one is on air: the copies after its floor are
+         * sealed below it). */
         unicast_wheel = w;
+        dlv_due_now |= (uint8_t)(1u << w);
         if (dlv.state == TL_DLV_CONFIRM) {
-            dlv_deadline_ms = tick_now_ms();    /* CSMA-CA keeps it off the others' slots */
+            dlv_deadline_ms = tick_now_ms();    /* after the others' slots (unicast_due) */
         }
     }
     if (dlv.cmd_status == TL_ST_ACCEPTED && (st.valve & RADIO_FLAG_FIRED)
@@ -708,6 +805,10 @@ static void on_rx(const uint8_t *psdu, uint8_t len, bool crc_ok)
         dlv.confirmed |= (uint8_t)(1u << w);
         dlv.t_confirm[w] = elapsed_units(dlv_t0);
         dlv_dirty = true;
+        if (dlv.state == TL_DLV_CONFIRM && !dlv_in_slots
+            && w == (uint8_t)((unicast_wheel + TL_WHEELS - 1u) % TL_WHEELS)) {
+            dlv_deadline_ms = tick_now_ms();    /* its unicast's wait is over */
+        }
         dlv_finish_if_done();
     }
 }
@@ -757,8 +858,7 @@ static void publish_rims(void)
  * repeat that reaches a rebooted transmitter starts the delivery afresh. */
 static bool trigger_is_repeat(uint8_t seq, uint8_t event, uint8_t mask)
 {
-    bool running = dlv.state == TL_DLV_BURST || dlv.state == TL_DLV_CONFIRM
-                   || dlv.state == TL_DLV_UNICAST || dlv.state == TL_DLV_DONE;
+    bool running = delivery_under_way() || dlv.state == TL_DLV_DONE;
     return running && dlv.cmd_seq == seq && dlv.event == event && dlv.requested == mask;
 }
 

@@ -223,8 +223,8 @@ def _pct(xs: list[float], p: float) -> float:
 #: the latency runs start this much later in ccrs_50 (the gap shortened by the distance the
 #: ego covers meanwhile, the braking moved as much earlier): the trigger then comes at about
 #: 0.29 s instead of 3.09 s, after the chips' boot and their counter reservations (0.1 s),
-#: with the same speeds and the same decision; LATENCY_AFTER_S leaves the unicast phase
-#: room (a rim that missed every copy is reached 25-60 ms later, docs/radio_protocol.md 3)
+#: with the same speeds and the same decision; LATENCY_DURATION_S leaves the unicast phase
+#: room (a rim that missed every copy is reached 17-30 ms later, docs/radio_protocol.md 3)
 LATENCY_SKIP_S = 2.8
 LATENCY_DURATION_S = 0.6
 #: the floor's figures (latency_floor): IEEE 802.15.4-2006 O-QPSK at 2.4 GHz, 62.5 ksymbol/s,
@@ -240,8 +240,9 @@ PSDU_OCTET_US = 8 * 1000 / PSDU_RATE_KBPS
 SPI_CLOCK_HZ = 4_000_000
 SPI_TRIGGER_FRAME_BYTES = 8          # START, LEN, CMD, SEQ, event, mask, CRC-16 (docs/radio_protocol.md 1)
 AES_BLOCK_US = 24.0
-#: a wheel later than this after the deciding frame missed every burst copy (the copies are
-#: 0.47 ms apart; the unicast phase comes after the confirmation window)
+#: a wheel later than this after the deciding frame missed every burst copy (the six copies
+#: end by 3.5 ms; the unicast phase begins when the four confirmation slots are over, 13 ms
+#: after the burst, docs/radio_protocol.md 3)
 UNICAST_PHASE_MIN_MS = 10.0
 AES_BLOCK_BYTES = 16
 TRIGGER_HEADER_OCTETS = 14           # FCF, seq, PAN, dst, src, security control, frame counter

@@ -796,7 +796,7 @@ static void on_rx(const uint8_t *psdu, uint8_t len, bool crc_ok)
         unicast_wheel = w;
         dlv_due_now |= (uint8_t)(1u << w);
         if (dlv.state == TL_DLV_CONFIRM) {
-            dlv_deadline_ms = tick_now_ms();    /* after the others' slots (unicast_due) */
+            dlv_deadline_ms = tick_now_ms();    /* due at once (unicast_due) */
         }
     }
     if (dlv.cmd_status == TL_ST_ACCEPTED && (st.valve & RADIO_FLAG_FIRED)

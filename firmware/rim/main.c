@@ -63,14 +63,11 @@
  * after BOOT_ANNOUNCE_RETRY_MS when it got no ACK. */
 #define BOOT_ANNOUNCE_TRIES     5u
 #define BOOT_ANNOUNCE_RETRY_MS  10u
-/* The announcement waits this long after the radio is up and after any
- * frame heard: a burst's copies go out without CSMA-CA, an announcement
- * between two of them (its CCA falls into their turnaround, 0.06-0.6 ms) is
- * sent over by the next copy and lost, and the next try is
- * BOOT_ANNOUNCE_RETRY_MS away (test_rim_reboot, the cut at T-3 ms: 8.5 ms
- * with a 3-copy burst, 58 ms with 6 copies without the wait). 2 ticks:
- * > 1 ms, longer than any gap between copies. */
-#define ANNOUNCE_QUIET_MS       2u
+/* The four rims' announcements after a common power-up, one slot each: the
+ * status frame (0.56 ms) + its ACK (0.35 ms) + a CSMA-CA backoff (<= 2.24 ms)
+ * do not fit the 2 ms confirmation slot (test_boot: with 2 ms FL and FR
+ * collided and FL was awake 10.2 % of the time, the bound is 10 %). */
+#define BOOT_ANNOUNCE_SLOT_MS   3u
 #define TRAC_SUCCESS_CODE       0u
 #define US_PER_MS               1000u
 
@@ -256,9 +253,6 @@ static void on_frame(const uint8_t *psdu, uint8_t len, bool crc_ok)
     enum radio_verdict v;
     enum rim_action a = rim_logic_frame(&logic, psdu, len, crc_ok, &t, &v);
 
-    if (announce_tries && !tick_reached(announce_at_ms, tick_now_ms() + ANNOUNCE_QUIET_MS)) {
-        announce_at_ms = tick_now_ms() + ANNOUNCE_QUIET_MS;    /* a burst may be on air */
-    }
 
     if (a == RIM_POLLED) {
         if (send_status(reply_reason, STATUS_POLL_REPLY)) {
@@ -409,7 +403,7 @@ static void config_load(void)
     }
     announce_tries = BOOT_ANNOUNCE_TRIES;
     /* in the wheel's slot: four rims powered up together do not collide */
-    announce_at_ms = tick_now_ms() + (uint32_t)wheel * CONFIRM_SLOT_MS;
+    announce_at_ms = tick_now_ms() + (uint32_t)wheel * BOOT_ANNOUNCE_SLOT_MS;
     uart_puts("cfg ok short=0x00");
     uart_put_hex8((uint8_t)(RADIO_RIM_SHORT_BASE + wheel));
     uart_puts(valve_is_burst_disc() ? " valve=burst-disc" : " valve=solenoid");

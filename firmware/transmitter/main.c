@@ -79,6 +79,7 @@
  * confirms again). */
 #define CONFIRM_SLOT_MARGIN_MS  4u
 #define UNICAST_CONFIRM_MS      5u
+#define UNICAST_TOLD_RETRY_MS   2u      /* a told rim's unicast got no ACK: again after this */
 #define UNICAST_BACKOFF_STEP_MS 1u      /* + per attempt to that rim ... */
 #define UNICAST_BACKOFF_MAX_MS  8u      /* ... up to this: ~80 attempts per rim in a 1 s window */
 /* The gateway closes the window (TL_CMD_CLOSE); without it (a gateway
@@ -180,7 +181,9 @@ static uint32_t prep_first_ctr;     /* the lowest counter of the sealed copies *
 static uint8_t prep_mask;
 static uint32_t prep_until_ms;
 static uint8_t prep_len[TX_BURST_COPIES];
-static uint8_t prep_psdu[TX_BURST_COPIES][F154_MAX_PSDU_BYTES];
+/* .noinit: read only where prep_len says sealed; not cleared by the C
+ * start-up (762 bytes: the transmitter's boot, see rims[] above). */
+static uint8_t prep_psdu[TX_BURST_COPIES][F154_MAX_PSDU_BYTES] __attribute__((section(".noinit")));
 
 static void debug_pins_init(void)
 {
@@ -559,8 +562,7 @@ static void dlv_next_unicast(uint32_t now)
              * judge the primary differently (its jam detection is its own). */
             uint8_t ch = radio_jam_channel(&jam);
             if (dlv_due_now & bit) {
-                ch = tuned_ch;      /* it has just been heard here */
-                dlv_due_now &= (uint8_t)~bit;
+                ch = tuned_ch;      /* it has been heard here; due until it ACKs */
             } else if (unicast_tries[w] % UNICAST_OTHER_CHANNEL_EVERY == 0u) {
                 ch = ch == jam.primary ? radio_alt_channel(jam.primary) : jam.primary;
             }
@@ -703,10 +705,18 @@ static void on_tx_end(uint8_t trac)
         if (trac == TRAC_SUCCESS_CODE) {
             uint8_t w = (uint8_t)((unicast_wheel + TL_WHEELS - 1u) % TL_WHEELS);
             dlv.acked |= (uint8_t)(1u << w);
+            /* Told rims stay due until a unicast reaches them (test_rim_reboot,
+             * the cut at T-1 ms: the told unicast collided with a sibling's
+             * confirmation and the next waited for the slots' end, 21.6 ms). */
+            dlv_due_now &= (uint8_t)~(1u << w);
         }
         (void)trx_rx_aack_on();
         dlv_set_state(TL_DLV_CONFIRM);
-        dlv_deadline_ms = tick_now_ms() + unicast_wait_ms();
+        uint8_t last = (uint8_t)((unicast_wheel + TL_WHEELS - 1u) % TL_WHEELS);
+        /* a told rim listens: without its ACK no confirmation is coming,
+         * the next try need not wait for one */
+        dlv_deadline_ms = tick_now_ms()
+                        + ((dlv_due_now & (1u << last)) ? UNICAST_TOLD_RETRY_MS : unicast_wait_ms());
         return;
     }
     (void)trx_rx_aack_on();

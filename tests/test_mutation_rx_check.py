@@ -7,7 +7,8 @@ import ctypes
 
 import pytest
 
-from test_gateway_rx_check import ACCEPTED, CH_SENSOR, MSG, SYNCED, Rx, frame, lib, rejected  # noqa: F401
+from test_gateway_rx_check import (ACCEPTED, CH_DYNAMICS, CH_SENSOR, CLASSES, MSG, SYNCED, Rx, frame,  # noqa: F401
+                                   lib, rejected, stream, timeout_ms)
 
 
 @pytest.mark.parametrize("high", [0x800, 0x10000, 0x1000_0000])
@@ -40,3 +41,46 @@ def test_init_starts_afresh_over_any_previous_contents(lib):  # noqa: F811
     assert rx.send("SNS_Object", frame("SNS_Object", 5), now=0) == SYNCED
     assert rx.send("SNS_Object", frame("SNS_Object", 6), now=10) == ACCEPTED
     assert rx.accepted() == 2 and rx.rejections() == 0
+
+
+RX_CH_COUNT = 3                 # rx_check.h enum rx_channel: sensor, dynamics, command
+RX_CLASS_COUNT = len(CLASSES)   # rx_check.h enum rx_class
+
+
+@pytest.mark.parametrize("ch", [RX_CH_COUNT, RX_CH_COUNT + 1, 0xFF])
+def test_an_input_that_does_not_exist_reads_the_documented_defaults(lib, ch):  # noqa: F811
+    """rx_check.h: the per-input accessors answer for RX_CH_* only; any other
+    index reads nothing and gives Nominal timing, a cycle, jitter and last time
+    of 0 (and rx_check_counter() 0 for a class that does not exist). The state
+    lies in a larger buffer of 0xFF bytes, so that a read past its channels
+    returns 0xFF..., not a lucky 0. (Mutants that guarded with ch <= COUNT or
+    ch != COUNT survived: they read past ch[] and no test asked.) The accessors
+    read no state for such an index, so the state's contents do not matter here:
+    every byte is 0xFF."""
+    size = lib.rx_check_state_size() * (ch + 2)
+    buf = ctypes.create_string_buffer(b"\xff" * size, size)
+    assert lib.rx_check_timing(buf, ch) == 0            # RX_TIMING_NOMINAL
+    assert lib.rx_check_cycle(buf, ch) == 0
+    assert lib.rx_check_jitter(buf, ch) == 0
+    assert lib.rx_check_last_time(buf, ch) == 0
+    assert lib.rx_check_counter(buf, min(0xFF, RX_CLASS_COUNT + ch - RX_CH_COUNT)) == 0
+
+
+def test_a_speed_after_a_gap_beyond_the_timeout_has_no_history_to_follow(lib):  # noqa: F811
+    """rx_check.h check 5: ESC_VehicleSpeed is held to its last accepted value
+    (+- 20 m/s^2 x the interval + 0.5 m/s) only while that value is fresh, inside
+    the input's timeout. A frame later than the timeout (before the poll that
+    would declare it) has no history: 80 -> 100 km/h is accepted as a new
+    reference, where 10 ms after the last frame it is out of range (5.56 m/s in
+    10 ms needs 556 m/s^2). (A mutant that took the late frame's interval as 0
+    instead of "none" survived: it held the speed to 0.5 m/s.)"""
+    t_out = timeout_ms("ESC_VehicleDynamics")
+    rx = Rx(lib)
+    stream(rx, "ESC_VehicleDynamics", start=0, n=3, ESC_VehicleSpeed=22.22)       # 0, 10, 20 ms
+    assert rx.send("ESC_VehicleDynamics", frame("ESC_VehicleDynamics", 3, ESC_VehicleSpeed=27.78),
+                   now=30) == rejected("out_of_range")
+    late = 20 + t_out + 5       # the refused frame's counter was checked: the next is 4
+    assert rx.send("ESC_VehicleDynamics", frame("ESC_VehicleDynamics", 4, ESC_VehicleSpeed=27.78),
+                   now=late) == ACCEPTED
+    got = MSG["ESC_VehicleDynamics"].decode(rx.latest(CH_DYNAMICS))
+    assert got["ESC_VehicleSpeed"] == pytest.approx(27.78, abs=0.01)

@@ -167,11 +167,17 @@ void trx_set_channel(uint8_t channel)
 #define CCA_ED_THRES_MASK       0x0Fu
 #define RSSI_DB_PER_STEP        3u
 
+/* rssi >= ceil(thres_db / 3) + 1  <=>  3 * (rssi - 1) >= thres_db: one MUL
+ * instead of the library's 16-bit division (~190 cycles) in every tick's jam
+ * sample (issue 13 point 10: an idle radio chip's tick). */
 bool trx_energy_busy(void)
 {
     uint8_t thres_db = (uint8_t)(2u * (CCA_THRES & CCA_ED_THRES_MASK));
-    uint8_t rssi_min = (uint8_t)((thres_db + RSSI_DB_PER_STEP - 1u) / RSSI_DB_PER_STEP + 1u);
-    return trx_state() == RX_AACK_ON && (PHY_RSSI & RSSI_MASK) >= rssi_min;
+    if (trx_state() != RX_AACK_ON) {
+        return false;
+    }
+    uint8_t rssi = PHY_RSSI & RSSI_MASK;
+    return rssi != 0u && (uint8_t)(RSSI_DB_PER_STEP * (uint8_t)(rssi - 1u)) >= thres_db;
 }
 
 static void count_filtered(void)

@@ -100,6 +100,8 @@ static uint16_t chamber_mbar = PRESSURE_FAULT;
 static uint8_t reject_lines;
 /* Jamming (radio_proto.h RADIO_JAM_*): where the transmitter will look for us. */
 static struct radio_jam jam;
+static bool counters_quiet;         /* counters_tick(): nothing to do until an input moves */
+static uint32_t quiet_own_next;
 static uint8_t tuned_ch;
 
 static enum wheel wheel_from_straps(void)
@@ -404,6 +406,22 @@ static void config_load(void)
     uart_puts(logic.load == ECTR_CORRUPT ? " counter=corrupt\n" : "\n");
 }
 
+static uint8_t rx_psdu[TRX_MAX_PSDU];   /* serve_rx's (main loop only, never re-entered) */
+static uint8_t rx_len;
+static bool rx_crc_ok;
+
+/* The frame serve_rx() took and those behind it; apart so that the two or
+ * three calls per tick that find nothing cost one trx_take_rx() call, not
+ * this function's saved registers (~50 cycles each on an idle rim). */
+static void __attribute__((noinline)) serve_rx_taken(void)
+{
+    do {
+        on_frame(rx_psdu, rx_len, rx_crc_ok);
+    } while (trx_take_rx(rx_psdu, &rx_len, &rx_crc_ok));
+    counters_quiet = false;         /* the floor's inputs may have moved */
+    valve_poll(tick_now_ms());
+}
+
 /* The received frames, now. Also between the tick's jobs: a trigger copy
  * whose RX_END came during the tick waits for one job, not for all of them
  * (~30 us in one run in 8 of test_latency, issue 16). valve_poll right after:
@@ -412,19 +430,41 @@ static void config_load(void)
  * wherever the frame came relative to the tick (with the 1000 kb/s PSDU the
  * edge moved, and an arming one tick late made the pull-in 31.6 ms:
  * test_valve_drive). */
-static void serve_rx(void)
+static inline void serve_rx(void)
 {
-    uint8_t psdu[TRX_MAX_PSDU];
-    uint8_t len;
-    bool crc_ok;
-    bool any = false;
-    while (trx_take_rx(psdu, &len, &crc_ok)) {
-        on_frame(psdu, len, crc_ok);
-        any = true;
+    if (trx_take_rx(rx_psdu, &rx_len, &rx_crc_ok)) {
+        serve_rx_taken();
     }
-    if (any) {
-        valve_poll(tick_now_ms());
+}
+
+/* The replay floor's reservation and boot mark (rim_logic_poll) and the own
+ * counter's reservation, once a tick while they have work. A pass that begins
+ * and ends with no EEPROM write or boot-mark step in flight
+ * (rim_logic_eeprom_idle, own_ctr.writing) and leaves own_covered as it was
+ * changed nothing, so the next pass would do the same: they rest until a
+ * frame (serve_rx: the floor's counters) or a status frame (own_next) moves
+ * their inputs. Each write in flight is still polled every tick (EEPROM
+ * completion is read from EECR, not assumed). An idle rim's tick spent
+ * ~310 cycles here (issue 13 point 10). */
+static void counters_tick(void)
+{
+    if (counters_quiet && own_next == quiet_own_next) {
+        return;
     }
+    bool settled = rim_logic_eeprom_idle(&logic) && !own_ctr.writing;
+    bool covered = logic.own_covered;
+    uint32_t next = own_next;
+    rim_logic_poll(&logic);
+    if (rim_logic_eeprom_idle(&logic)) {
+        (void)ectr_poll(&own_ctr);
+        (void)ectr_keep_ahead(&own_ctr, own_next, TX_CTR_LOW_WATER, TX_CTR_BLOCK);
+    }
+    if (!logic.own_covered && !own_ctr.writing && own_ctr.committed >= own_boot_top) {
+        logic.own_covered = true;   /* the marks may go */
+    }
+    counters_quiet = settled && covered == logic.own_covered
+                     && rim_logic_eeprom_idle(&logic) && !own_ctr.writing;
+    quiet_own_next = next;
 }
 
 int main(void)
@@ -491,14 +531,7 @@ int main(void)
              * boot), then the rim's own counter. */
             (void)valve_latch_poll();
             if (cfg_ok) {
-                rim_logic_poll(&logic);
-                if (rim_logic_eeprom_idle(&logic)) {
-                    (void)ectr_poll(&own_ctr);
-                    (void)ectr_keep_ahead(&own_ctr, own_next, TX_CTR_LOW_WATER, TX_CTR_BLOCK);
-                }
-                if (!logic.own_covered && !own_ctr.writing && own_ctr.committed >= own_boot_top) {
-                    logic.own_covered = true;   /* the marks may go */
-                }
+                counters_tick();
                 if (announce_tries && !announce_tx && !tx_busy && !confirm_pending
                     && rim_logic_window_open(&logic) && tick_reached(now, announce_at_ms)
                     && send_status(RADIO_STATUS_BOOT, STATUS_NOTICE)) {

@@ -556,6 +556,32 @@ static void jam_tick(uint32_t now)
     }
 }
 
+/* The frame counter's reservation, once a tick: a write in flight is polled
+ * (its completion read from EECR), and ectr_keep_ahead() decides again only
+ * when one of its inputs moved (the counter in use, the committed value, a
+ * write that began or ended); with none moved it would return false again.
+ * An idle transmitter's tick spent ~125 cycles here (issue 13 point 10). */
+static void counter_tick(void)
+{
+    static bool kept;               /* keep_ahead said false at kept_top, kept_committed */
+    static uint32_t kept_top;
+    static uint32_t kept_committed;
+    if (tx_ctr.writing) {
+        kept = false;
+        (void)ectr_poll(&tx_ctr);
+    }
+    if (tx_ctr.writing) {
+        return;                     /* ectr_keep_ahead() waits for it too */
+    }
+    uint32_t top = counter_top();
+    if (kept && top == kept_top && tx_ctr.committed == kept_committed) {
+        return;
+    }
+    kept = !ectr_keep_ahead(&tx_ctr, top, TX_CTR_LOW_WATER, TX_CTR_BLOCK);
+    kept_top = top;
+    kept_committed = tx_ctr.committed;
+}
+
 /* Idle air: poll the next rim, unless a trigger may come (PREPARE) or is on. */
 static void poll_tick(uint32_t now)
 {
@@ -972,8 +998,7 @@ int main(void)
                 radio_bring_up();
             }
             if (cfg_ok) {
-                (void)ectr_poll(&tx_ctr);
-                (void)ectr_keep_ahead(&tx_ctr, counter_top(), TX_CTR_LOW_WATER, TX_CTR_BLOCK);
+                counter_tick();
             }
         }
         if (dlv_dirty) {

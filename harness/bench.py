@@ -31,6 +31,9 @@ from .ieee802154 import CHAIN_PSDU_RATE
 
 F_CPU_HZ = 16_000_000
 PIPE_BYTES = 1 << 20        # the bench's output pipe (Linux's unprivileged maximum by default)
+# A pipelined client writes its queue after this many commands, without waiting
+# (Pipeline._feed): ~8 KiB, a few ms of the bench's work on a soak's load
+FEED_COMMANDS = 256
 
 #: the kinds of event the bench emits (docs/protocol.md, the event tables)
 EVENT_KINDS = ("uart", "pin", "pwm", "spi", "input", "warn", "crash", "halt", "power", "reset", "eeprom",
@@ -321,9 +324,30 @@ class Pipeline:
         reply = Reply(p, kind)
         reply_ref.append(reply)
         self._queue.append((p, reply))
-        if len(self._queue) >= self.window:
-            self.send()
+        if len(self._queue) >= min(self.window, FEED_COMMANDS):
+            if len(self._inflight) + len(self._queue) >= self.window:
+                self.send()                         # waits while window or more are unanswered
+            else:
+                self._feed()
         return reply
+
+    def _feed(self) -> None:
+        """Write the queue as far as the bench's input pipe takes it and read
+        the lines that have come, never waiting: the bench gets work while the
+        caller builds the rest of a window, and its output is read before it
+        fills the pipe (a bench blocked on a full pipe, or with nothing to
+        read, stands still; issue 13 point 10)."""
+        if self.bench._pipeline not in (None, self):
+            self.send()                             # another pipeline's replies come first
+            return
+        self.bench._pipeline = self
+        self._take_queue()
+        self.bench._pump(self, None, block=False)
+
+    def _take_queue(self) -> None:
+        self._out += "".join(p.line + "\n" for p, _ in self._queue).encode()
+        self._inflight.extend(p for p, _ in self._queue)
+        self._queue = []
 
     @property
     def in_flight(self) -> int:
@@ -337,9 +361,7 @@ class Pipeline:
             if self.bench._pipeline not in (None, self):
                 self.bench._drain_pipeline()      # another pipeline's replies come first
             self.bench._pipeline = self
-            self._out += "".join(p.line + "\n" for p, _ in self._queue).encode()
-            self._inflight.extend(p for p, _ in self._queue)
-            self._queue = []
+            self._take_queue()
             self.batches += 1
         if self._inflight:
             self.bench._pump(self, lambda: len(self._inflight) < self.window, block=True)
@@ -493,10 +515,13 @@ class Bench:
         self._chan = _Channel(self._proc.stdout.fileno(), self._proc.stdin.fileno(), self._close_pipes)
         # room for the bench to run ahead while a pipelined client builds its next
         # batch (a soak batch's events are ~40 KiB; the default pipe holds 64 KiB)
-        try:
-            fcntl.fcntl(self._proc.stdout.fileno(), fcntl.F_SETPIPE_SZ, PIPE_BYTES)
-        except (OSError, AttributeError):
-            pass                    # not Linux, or above /proc/sys/fs/pipe-max-size: the default
+        # and for the commands a pipelined client writes ahead (a window of a soak is
+        # ~120 KiB; the default pipe would hold about half of it)
+        for pipe in (self._proc.stdout, self._proc.stdin):
+            try:
+                fcntl.fcntl(pipe.fileno(), fcntl.F_SETPIPE_SZ, PIPE_BYTES)
+            except (OSError, AttributeError):
+                pass                # not Linux, or above /proc/sys/fs/pipe-max-size: the default
         self._init_common(keep_events)
         first = self._chan.readline()
         if first is None or not first.startswith("READY"):

@@ -91,7 +91,9 @@ def client_stream(frames: int) -> dict:
     (random 11-bit ids above GW_Status's, 8 random bytes) at 2750 per virtual
     second, each one can_tx and one run, through Bench.pipeline() with the soak's
     window and subscription, the event lines taken raw; wall s from the first
-    command to the last reply, and the CPU s of this process and of the bench."""
+    command to the last reply, and the CPU s of this process and of the bench;
+    on Linux also the bench's wall share spent waiting for a CPU (the load) and
+    blocked (on the client: nothing to read, or its output pipe full)."""
     import random
     import resource
 
@@ -100,6 +102,13 @@ def client_stream(frames: int) -> dict:
     def cpu() -> float:
         r = resource.getrusage(resource.RUSAGE_SELF)
         return r.ru_utime + r.ru_stime
+    def sched(pid: int) -> tuple[float, float] | None:
+        """(s on a CPU, s waiting for one) of a process (Linux /proc/PID/schedstat)"""
+        try:
+            on_cpu, waiting = open(f"/proc/{pid}/schedstat").read().split()[:2]
+        except (OSError, ValueError):
+            return None
+        return int(on_cpu) / 1e9, int(waiting) / 1e9
     rng = random.Random(1)
     gap = round(F_CPU_HZ / CLIENT_FRAMES_PER_VIRTUAL_S)
     with Bench(keep_events=False) as b:
@@ -109,19 +118,28 @@ def client_stream(frames: int) -> dict:
 
         def count(line: str) -> None:
             seen[0] += " can frame " in line and " src=attacker " in line
+        s0 = sched(b._proc.pid)
         t0, c0, bc0 = time.perf_counter(), cpu(), b.process_cpu_s()
         with b.pipeline(window=WINDOW, raw_event=count) as p:
             for _ in range(frames):
                 p.can_send(rng.randrange(0x0A1, 0x800), rng.randbytes(8), node="attacker")
                 p.run(cycles=gap)
         wall, client, bench = time.perf_counter() - t0, cpu() - c0, b.process_cpu_s() - bc0
+        s1 = sched(b._proc.pid)
+    # the bench's wall time: executing, waiting for a CPU (the machine's load) or
+    # blocked (nothing to read from the client, or its output pipe full)
+    shares = {}
+    if s0 and s1:
+        runq = s1[1] - s0[1]
+        shares = {"client_bench_runqueue_wall_share": round(runq / wall, 3),
+                  "client_bench_blocked_wall_share": round(max(0.0, wall - (s1[0] - s0[0]) - runq) / wall, 3)}
     return {"client_frames_count": frames,
             "client_frames_on_bus_count": seen[0],
             "client_frames_per_wall_s": round(frames / wall, 1),
             "client_virtual_s_per_wall_s": round(frames * gap / F_CPU_HZ / wall, 3),
             "client_frames_per_client_cpu_s": round(frames / max(client, 1e-9), 1),
             "client_frames_per_bench_cpu_s": round(frames / max(bench, 1e-9), 1),
-            "client_wait_for_bench_wall_share": round(p.wait_s / wall, 3)}
+            "client_wait_for_bench_wall_share": round(p.wait_s / wall, 3), **shares}
 
 
 def simavr_baseline() -> dict:

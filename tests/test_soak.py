@@ -35,6 +35,7 @@ def test_the_quick_preset_holds_every_invariant(tmp_path, capsys):
     c = r["client_figures"]
     assert c["bench_cpu_s"] > 0 and c["client_cpu_s"] > 0 and c["batches"] >= r["segments"] // 8
     assert r["virtual_s_per_wall_s"] > 0
+    assert r["can_frames_per_bench_cpu_s"] == pytest.approx(4000 / c["bench_cpu_s"], rel=1e-3)
 
 
 def test_the_plain_client_runs_the_same_schedule_and_sees_the_same_trace():
@@ -53,7 +54,8 @@ def test_the_plain_client_runs_the_same_schedule_and_sees_the_same_trace():
         lines.append(seen)
         assert s.air.captured                 # genuine frames were there to replay
     plain, piped = ({k: v for k, v in r.items() if k not in ("wall_s", "can_frames_per_wall_s",
-                                                            "virtual_s_per_wall_s", "client_figures")}
+                                                            "virtual_s_per_wall_s", "client_figures",
+                                                            "can_frames_per_bench_cpu_s")}
                     for r in results)
     assert lines[0] == lines[1] and plain == piped and piped["ok"]
     assert results[0]["client_figures"]["batches"] == results[0]["client_figures"]["commands"]

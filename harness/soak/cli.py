@@ -57,7 +57,8 @@ def main(args) -> int:
     if args.json:
         run.write_json(args.json, result)
     g = result["gw_status"]
-    print(f"soak: {result['can_hostile_frames']} hostile CAN frames ({result['can_frames_per_wall_s']} per wall s), "
+    print(f"soak: {result['can_hostile_frames']} hostile CAN frames ({result['can_frames_per_wall_s']} per wall s, "
+          f"{result['can_frames_per_bench_cpu_s']} per bench-CPU s), "
           f"{result['air_hostile_frames']} air frames, {result['virtual_s']:.1f} virtual s in "
           f"{result['wall_s']:.1f} wall s; GW_Status gap max {g['gap_max_clean_ms']} ms, p99 "
           f"{g['gap_p99_clean_ms']} ms outside fault windows; {result['bus_off_count']} bus-offs; "

@@ -318,6 +318,9 @@ class Soak:
             "can_hostile_higher_priority_than_gw_status": self.higher_priority,
             "can_frames_per_wall_s": round(n_can / self.wall_s, 1) if self.wall_s else None,
             "virtual_s_per_wall_s": round(self.virtual_s / self.wall_s, 3) if self.wall_s else None,
+            # what the bench's CPU sustains: unlike the wall rate, not the machine's load
+            "can_frames_per_bench_cpu_s": (round(n_can / self.client["bench_cpu_s"], 1)
+                                           if self.client.get("bench_cpu_s") else None),
             "client_figures": self.client,
             "air_frames_sent": self.sent_air,
             "air_hostile_frames": sum(self.sent_air.values()),

@@ -33,7 +33,12 @@ def _row(sc: scenario.Scenario, full: bool) -> dict:
 
 
 def _compare(fast: dict, full: dict) -> None:
-    assert set(fast) - {"out.bench_stopped_s"} == set(full)
+    def span(row: dict) -> set:
+        return {k for k in row if k.startswith(BENCH_SPAN_COLUMNS)}
+    assert set(fast) - span(fast) == set(full) - span(full)
+    # a count's key is there once it happened: the fast path's bench saw a part of
+    # the full path's (a miss on the other channel may come only after the stop)
+    assert span(fast) - {"out.bench_stopped_s"} <= span(full)
     for k, v in full.items():
         if k.startswith(BENCH_SPAN_COLUMNS):
             continue

@@ -39,9 +39,11 @@ REAL_BUILD = ROOT / "build"
 
 PYTEST = (f"{BIN}/python -m pytest -x -q -p no:cacheprovider -p hypothesis_profile "
           "--hypothesis-profile=mutation -o addopts= ")
-MAKE_TRIG = (f"make -s -C firmware {{b}}/firmware/host/libtrigger_logic.so BUILD={{b}}/firmware BUILD_ID=mutation "
+MUTATION_BUILD_ID = "mutation"
+MAKE_TRIG = (f"make -s -C firmware {{b}}/firmware/host/libtrigger_logic.so BUILD={{b}}/firmware BUILD_ID={MUTATION_BUILD_ID} "
              f"VENV_PY={BIN}/python >/dev/null")
-MAKE_GW = f"make -s -C firmware gateway-host BUILD={{b}}/firmware BUILD_ID=mutation VENV_PY={BIN}/python >/dev/null"
+MAKE_GW = (f"make -s -C firmware gateway-host BUILD={{b}}/firmware BUILD_ID={MUTATION_BUILD_ID} "
+           f"VENV_PY={BIN}/python >/dev/null")
 
 
 def fuzz_check(target: str) -> str:
@@ -152,8 +154,12 @@ def setup_tree() -> None:
     fw.mkdir(parents=True)
     (SCRATCH_BUILD / "simbench").symlink_to(REAL_BUILD / "simbench")
     for p in (REAL_BUILD / "firmware").iterdir():
-        if p.suffix in (".elf", ".hex") or p.name in ("build_id.txt", "test"):
+        if p.suffix in (".elf", ".hex") or p.name == "test":
             (fw / p.name).symlink_to(p)
+    # its own build id, the one the kill commands pass (BUILD_ID=mutation): the
+    # firmware Makefile rewrites build_id.txt when they differ, and through a
+    # link that was the real build's, which every later make then rebuilt
+    (fw / "build_id.txt").write_text(f"{MUTATION_BUILD_ID}\n")
     shutil.copytree(REAL_BUILD / "firmware" / "gen", fw / "gen", copy_function=shutil.copy2)
     # the build's copy of the DBC, older than the generated C: make regenerates nothing
     shutil.copy2(REAL_BUILD / "firmware" / "trigger_chain.dbc", fw / "trigger_chain.dbc")

@@ -22,7 +22,6 @@ import subprocess
 import tempfile
 import time
 from collections import deque
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Mapping
 
@@ -91,15 +90,51 @@ def parse_fields(text: str) -> dict[str, object]:
     return out
 
 
-@dataclass(frozen=True)
 class Event:
-    """One line of the bench's trace."""
+    """One line of the bench's trace.
 
-    t_cyc: int
-    chip: str
-    kind: str
-    fields: dict = field(compare=False)
-    line: str = field(compare=True, repr=False)
+    ``fields`` is parsed from the line on first use: a run keeps every event
+    (12 000 in a ccrs_50 run) and most are never looked into (cost only,
+    docs/sweeps.md "Throughput"). A line with a quoted value is parsed at once,
+    so a malformed one fails where it is read, as before. Equal and hashed by
+    (t_cyc, chip, kind, line), immutable like the frozen dataclass it was."""
+
+    __slots__ = ("t_cyc", "chip", "kind", "_fields", "line", "_rest")
+
+    def __init__(self, t_cyc: int, chip: str, kind: str, fields: dict | None = None, line: str = "",
+                 _rest: str | None = None):
+        set_ = object.__setattr__
+        set_(self, "t_cyc", t_cyc)
+        set_(self, "chip", chip)
+        set_(self, "kind", kind)
+        set_(self, "_fields", fields)
+        set_(self, "line", line)
+        set_(self, "_rest", _rest)
+
+    @property
+    def fields(self) -> dict:
+        f = self._fields
+        if f is None:
+            f = parse_fields(self._rest or "")
+            object.__setattr__(self, "_fields", f)
+        return f
+
+    def __setattr__(self, name, value):
+        raise AttributeError(f"Event is immutable: cannot set {name!r}")
+
+    def __eq__(self, other):
+        if other.__class__ is not self.__class__:
+            return NotImplemented
+        return (self.t_cyc, self.chip, self.kind, self.line) == (other.t_cyc, other.chip, other.kind, other.line)
+
+    def __hash__(self):
+        return hash((self.t_cyc, self.chip, self.kind, self.line))
+
+    def __repr__(self):
+        return f"Event(t_cyc={self.t_cyc!r}, chip={self.chip!r}, kind={self.kind!r}, fields={self.fields!r})"
+
+    def __reduce__(self):
+        return (Event, (self.t_cyc, self.chip, self.kind, self.fields, self.line))
 
     @property
     def t_s(self) -> float:
@@ -112,7 +147,9 @@ class Event:
         if len(parts) < 4 or parts[0] != "E":
             raise BenchError(f"malformed event line from the bench: {line!r}")
         rest = parts[4] if len(parts) == 5 else ""
-        return cls(int(parts[1]), parts[2], parts[3], parse_fields(rest), line)
+        if '"' in rest:
+            return cls(int(parts[1]), parts[2], parts[3], parse_fields(rest), line)
+        return cls(int(parts[1]), parts[2], parts[3], None, line, rest)
 
 
 def gdb_args(gdb: Mapping[str, int] | None) -> list[str]:
@@ -396,6 +433,9 @@ class Pipeline:
                  remote: bool = False, dlc: int | None = None, node: str = "harness") -> Reply:
         return self.command(can_tx_line(arbitration_id, data, extended=extended, remote=remote,
                                         dlc=dlc, node=node), kind="seq")
+
+    def set_adc(self, chip: str, channel: int, millivolts: int) -> Reply:
+        return self.command(f"adc {chip} {channel} {int(millivolts)}")
 
     def can_inject(self, what: str, value=None, *, node: str | None = None) -> Reply:
         return self.command(can_inject_line(what, value, node=node))

@@ -44,6 +44,7 @@ RECORD_S = 0.005              # plot resolution
 STOP_CHECK_S = 0.05           # how often a run's stop_bench is asked, once every valve has opened
 WHEELS = ("FL", "FR", "RL", "RR")
 RIM_CHIP = {w: f"rim_{w.lower()}" for w in WHEELS}
+RIM_WHEEL = {chip: w for w, chip in RIM_CHIP.items()}
 VALVE_PIN = "B5"
 # the rim's pressure sensors (firmware/common/adc.h): 0.5-4.5 V ratiometric for
 # 0-10 bar absolute, through a 1/3 divider to the ADC pin
@@ -52,6 +53,7 @@ SENSOR_MV_PER_BAR = 400.0
 ADC_DIVIDER = 3.0
 ADC_CH_TYRE, ADC_CH_CHAMBER = 0, 1
 SPI_FRAME_START, SPI_CMD_TRIGGER = 0x7E, ord("T")
+SPI_FRAME_START_TEXT = f" mosi=0x{SPI_FRAME_START:02x} "     # as simbench's spi.c writes it
 CAN_IFS_BITS = 3
 SENSOR_NODE, ESC_NODE = "sensor", "esc"
 DC_LITRE_TO_M3 = 1e-3
@@ -315,27 +317,32 @@ class CoSim:
         self.timeline = Timeline()
         self.sensor_samples = []      # (t_s, sample) as sent
         self._adc_mv: dict = {}
+        self._pipe = None             # the bench's Pipeline while run() runs
         self.wall_s = {"bench": 0.0, "plant": 0.0}   # where the wall time goes
 
     # -- frames from the plant -------------------------------------------------
 
+    def _can_send(self, frame_id: int, data: bytes, node: str) -> None:
+        """A frame for the bench: with the step's run while run() runs, else at once."""
+        (self._pipe or self.bench).can_send(frame_id, data, node=node)
+
     def _send_sensor(self, smp) -> None:
         data = dbc.encode(SNS_MSG, self.counter["SNS_Object"], **sensor_signals(smp))
         self.counter["SNS_Object"] += 1
-        self.bench.can_send(SNS_MSG.frame_id, data, node=SENSOR_NODE)
+        self._can_send(SNS_MSG.frame_id, data, SENSOR_NODE)
         self._send_authenticator(SNS_MSG, data, SENSOR_NODE)
         self.sensor_samples.append((self.bench.t_s, smp))
 
     def _send_esc(self, t: float) -> None:
         data = dbc.encode(ESC_MSG, self.counter["ESC_VehicleDynamics"], **esc_signals(self.plant, t))
         self.counter["ESC_VehicleDynamics"] += 1
-        self.bench.can_send(ESC_MSG.frame_id, data, node=ESC_NODE)
+        self._can_send(ESC_MSG.frame_id, data, ESC_NODE)
         self._send_authenticator(ESC_MSG, data, ESC_NODE)
 
     def _send_authenticator(self, msg, data: bytes, node: str) -> None:
         if self.secoc is not None:
             mac_id, mac = self.secoc.seal(msg.name, data)
-            self.bench.can_send(mac_id, mac, node=node)     # the same node: right behind it
+            self._can_send(mac_id, mac, node)     # the same node: right behind it
 
     def _update_adc(self, t: float) -> None:
         for w, wheel in self.plant.wheels.items():
@@ -344,7 +351,7 @@ class CoSim:
                           (ADC_CH_CHAMBER, wheel.chamber_pressure_bar_gauge(t))):
                 mv = adc_pin_mv(p)
                 if self._adc_mv.get((chip, ch)) != mv:
-                    self.bench.set_adc(chip, ch, mv)
+                    (self._pipe or self.bench).set_adc(chip, ch, mv)
                     self._adc_mv[(chip, ch)] = mv
 
     # -- the loop -------------------------------------------------------------------
@@ -352,10 +359,11 @@ class CoSim:
     def _valve_edges(self, events: list[Event]) -> list[tuple[float, str]]:
         out = []
         for e in events:
-            if e.kind == "pin" and e.fields.get("pin") == VALVE_PIN and e.fields.get("level") == "1":
-                for w, chip in RIM_CHIP.items():
-                    if e.chip == chip and w not in self.opened:
-                        out.append((e.t_s, w))
+            # the chip and kind first: an event's fields are parsed on first use (cost only)
+            w = RIM_WHEEL.get(e.chip)
+            if (w is not None and e.kind == "pin" and w not in self.opened and e.fields.get("pin") == VALVE_PIN
+                    and e.fields.get("level") == "1"):
+                out.append((e.t_s, w))
         return sorted(out)
 
     def _record(self, t: float) -> None:
@@ -379,6 +387,11 @@ class CoSim:
         bench.air_config(loss=sc["radio"]["frame_loss"], seed=sc["radio"]["seed"])
         if bench.attached:
             bench.own_clock()
+        # the frames and ADC values of a step go out with its run command in one write,
+        # their replies read together (the bench executes them in arrival order, so the
+        # trace is that of the same commands one by one); an ERR is raised at the step's
+        # flush (cost only: 1 300 round trips a ccrs_50 run were 350)
+        pipe = self._pipe = bench.pipeline()
         self._update_adc(0.0)
         # without a timeline the loop stops only where the bench or the plant needs it
         # (frames, ADC updates, valve edges): the plant integrates across the record
@@ -392,7 +405,9 @@ class CoSim:
             # whole cycles, always forward: a time between two cycles goes to the next
             target = min(end_cyc, max(bench.t_cyc + 1, math.ceil(t_next * F_CPU_HZ - 1e-6)))
             w0 = time.perf_counter()
-            events = bench.run_until(t_cyc=target)
+            events: list[Event] = []
+            pipe.run_until(t_cyc=target, on_event=events.append)
+            pipe.flush()
             w1 = time.perf_counter()
             self.wall_s["bench"] += w1 - w0
             t_next = bench.t_s
@@ -432,6 +447,8 @@ class CoSim:
                 if self.stop_bench(self):
                     self.bench_stopped_s = bench.t_s
                     break
+        pipe.flush()        # what the last step queued (the bench stopped: no run follows)
+        self._pipe = None
         if self.bench_stopped_s is not None:
             # the plant alone from here: every link is open (or a failed rim's never
             # will be), nothing the firmware does reaches the plant any more
@@ -459,6 +476,10 @@ def analyse(sim: CoSim) -> dict:
     spi = [e for e in ev if e.kind == "spi" and e.chip == "gateway"]
     trig = None
     for i in range(len(spi) - 2):
+        # spi.c writes mosi=0x%02x: a line without the frame start's text is not one (cost
+        # only: 5 500 SPI bytes a run, their fields parsed only for the candidates)
+        if SPI_FRAME_START_TEXT not in spi[i].line:
+            continue
         if int(spi[i].fields["mosi"], 16) == SPI_FRAME_START and int(spi[i + 2].fields["mosi"], 16) == SPI_CMD_TRIGGER:
             trig = spi[i]
             break

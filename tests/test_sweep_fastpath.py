@@ -92,3 +92,29 @@ def test_ccrs_50_fast_and_full():
     fast, full = _row(sc, full=False), _row(sc, full=True)
     _compare(fast, full)
     assert fast["out.bench_stopped_s"] < 3.3 < full["out.virtual_time_s"]
+
+
+def test_bus_frames_decoded_step_by_step_are_the_whole_runs():
+    """judge.BusFrames (the stop check's window, each frame decoded once): updated
+    after every step of a run, with background load (frames of other sources
+    between), it holds the frames timing_campaign.bus_frames decodes from the
+    whole trace, each SNS frame paired with the same ESC frame."""
+    from harness import cosim, timing_campaign
+    from harness.sweep import judge
+    sc = _decision_space_case(0.85, 30.0, 0.0, 0.0, 8.426, 2.2, can={"background_load": 0.5})
+    frames = judge.BusFrames()
+    updates = []
+
+    def step(t, end):
+        updates.append(len(frames.update(sim)))
+
+    sim = cosim.CoSim(sc, progress=step, timeline=False)
+    try:
+        sim.run()
+        whole = timing_campaign.bus_frames(sim)
+    finally:
+        sim.close()
+    assert len(whole) > 100 and len(set(updates)) > 100        # decoded in many chunks
+    assert frames.frames == whole
+    band = spec.Judge().band_m
+    assert judge.decision_window(sim, sc, band, frames) == judge.decision_window(sim, sc, band)

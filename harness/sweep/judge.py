@@ -12,8 +12,9 @@ budget. Without an opening, no trigger.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from types import SimpleNamespace
 
-from .. import oracle, timing_campaign
+from .. import cosim, oracle, timing_campaign
 
 OUTCOMES = ("triggered", "not_triggered", "missed", "false", "failed")
 
@@ -26,9 +27,37 @@ class Window:
     frames: int               # frames considered
 
 
-def decision_window(sim, sc, band_m: float) -> Window:
-    """The oracle's window over the frames ``sim`` (a finished harness.cosim.CoSim) put on the bus."""
-    frames = timing_campaign.bus_frames(sim)
+class BusFrames:
+    """``timing_campaign.bus_frames`` of a running sim, each frame decoded once:
+    ``update(sim)`` decodes the CAN frames that came since the last call (a
+    sweep's stop check asks for the window every 50 ms of virtual time once the
+    valves are open; cost only). The chunk is decoded by bus_frames itself,
+    behind the last ESC frame before it, so its SNS frames pair as in one pass."""
+
+    def __init__(self):
+        self.frames: list = []
+        self._seen = 0              # bench events looked at
+        self._last_esc = None       # the last ESC frame event so far
+
+    def update(self, sim) -> list:
+        events = sim.bench.events
+        new = [e for e in events[self._seen:] if e.chip == "can" and e.kind == "frame"]
+        self._seen = len(events)
+        if new:
+            chunk = ([self._last_esc] if self._last_esc is not None else []) + new
+            part = SimpleNamespace(bench=SimpleNamespace(can_frames=lambda: chunk))
+            self.frames += timing_campaign.bus_frames(part)
+            for e in reversed(new):
+                if e.fields.get("src") == cosim.ESC_NODE:
+                    self._last_esc = e
+                    break
+        return self.frames
+
+
+def decision_window(sim, sc, band_m: float, frames: BusFrames | None = None) -> Window:
+    """The oracle's window over the frames ``sim`` (a harness.cosim.CoSim) put on the
+    bus so far; ``frames``: a BusFrames that keeps what it decoded for the next call."""
+    frames = frames.update(sim) if frames is not None else timing_campaign.bus_frames(sim)
     w = oracle.trigger_window(frames, band_m=band_m)
     return Window(w.t_start_s, w.t_end_s, w.t_latest_s, len(frames))
 

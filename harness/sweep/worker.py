@@ -84,9 +84,10 @@ def window_settled(sc, j: dict):
     def stop(sim) -> bool:
         if not j["window"]:
             return True
-        stop.window = judging.decision_window(sim, sc, j["band_m"])
+        stop.window = judging.decision_window(sim, sc, j["band_m"], stop.frames)
         return stop.window.due_s is not None
     stop.window = None      # the last one asked: where the bench stopped, the run's window
+    stop.frames = judging.BusFrames()
     return stop
 
 

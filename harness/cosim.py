@@ -473,7 +473,10 @@ def _first(events, pred):
 def analyse(sim: CoSim) -> dict:
     """The trigger and its stages, from the bench's trace (virtual time)."""
     ev = sim.bench.events
-    spi = [e for e in ev if e.kind == "spi" and e.chip == "gateway"]
+    by_chip: dict[str, list] = {}       # one pass over the trace, each search over its chip's events
+    for e in ev:
+        by_chip.setdefault(e.chip, []).append(e)
+    spi = [e for e in by_chip.get("gateway", ()) if e.kind == "spi"]
     trig = None
     for i in range(len(spi) - 2):
         # spi.c writes mosi=0x%02x: a line without the frame start's text is not one (cost
@@ -489,10 +492,11 @@ def analyse(sim: CoSim) -> dict:
         return out
     t_spi = int(trig.fields["t0"])
     out["trigger_time_s"] = round(t_spi / F_CPU_HZ, 6)
-    sensor_frames = [e for e in ev if e.chip == "can" and e.kind == "frame" and e.fields.get("src") == SENSOR_NODE
-                     and e.t_cyc <= t_spi]
+    sensor_frames = [e for e in by_chip.get("can", ()) if e.kind == "frame" and e.t_cyc <= t_spi
+                     and e.fields.get("src") == SENSOR_NODE]
     deciding = sensor_frames[-1] if sensor_frames else None
-    air_tx = _first(ev, lambda e: e.chip == "air" and e.kind == "frame" and e.fields.get("src") == "transmitter"
+    air = by_chip.get("air", [])
+    air_tx = _first(air, lambda e: e.kind == "frame" and e.fields.get("src") == "transmitter"
                     and int(e.fields["t0"]) >= t_spi)
     ms = 1000.0 / F_CPU_HZ
     if deciding is not None:
@@ -501,15 +505,15 @@ def analyse(sim: CoSim) -> dict:
         out["stages_ms"]["decision_to_radio_tx"] = round((int(air_tx.fields["t0"]) - t_spi) * ms, 4)
         out["stages_ms"]["radio_air_time"] = round((air_tx.t_cyc - int(air_tx.fields["t0"])) * ms, 4)
     for w, chip in RIM_CHIP.items():
-        edge = _first(ev, lambda e: e.chip == chip and e.kind == "pin" and e.fields.get("pin") == VALVE_PIN
-                      and e.fields.get("level") == "1" and e.t_cyc >= t_spi)
+        edge = _first(by_chip.get(chip, ()), lambda e: e.kind == "pin" and e.t_cyc >= t_spi
+                      and e.fields.get("pin") == VALVE_PIN and e.fields.get("level") == "1")
         if edge is None:
             continue
         out["valve_open_s"][w] = round(edge.t_s, 6)
         if deciding is not None:
             out["latency_ms"][w] = round((edge.t_cyc - deciding.t_cyc) * ms, 4)
-        rx = [e for e in ev if e.chip == "air" and e.kind == "rx" and e.fields.get("dst") == chip
-              and e.fields.get("ok") == "1" and t_spi <= e.t_cyc <= edge.t_cyc]
+        rx = [e for e in air if e.kind == "rx" and t_spi <= e.t_cyc <= edge.t_cyc and e.fields.get("dst") == chip
+              and e.fields.get("ok") == "1"]
         if rx:
             out["stages_ms"][f"rx_end_to_valve_{w}"] = round((edge.t_cyc - rx[-1].t_cyc) * ms, 4)
     return out

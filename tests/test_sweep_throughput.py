@@ -121,3 +121,29 @@ def test_the_pressure_ahead_is_what_the_wheel_commits_later():
     ahead = [wh.tyre_pressure_ahead_bar_gauge(t) for t in ts]
     wh.advance_to(1.0)
     assert ahead == [wh.tyre_pressure_bar_gauge(t) for t in ts]
+
+
+def test_an_events_fields_parsed_on_first_use_are_the_lines():
+    """harness.bench.Event parses its fields when first asked (cost only): the same
+    dict as parse_fields of the line's rest, equal and hashed as the line, immutable,
+    picklable; a line with a quoted value is parsed at once (a malformed one fails
+    where it is read)."""
+    import pickle
+
+    from harness.bench import BenchError, Event, parse_fields
+    line = "E 83148 gateway spi t0=83116 mosi=0x7e miso=0x00 cyc_per_bit=4 slave=transmitter"
+    ev = Event.parse(line)
+    assert (ev.t_cyc, ev.chip, ev.kind, ev.line) == (83148, "gateway", "spi", line)
+    assert ev._fields is None                       # not parsed yet
+    assert ev.fields == parse_fields(line.split(" ", 4)[4]) == {
+        "t0": "83116", "mosi": "0x7e", "miso": "0x00", "cyc_per_bit": "4", "slave": "transmitter"}
+    assert ev == Event.parse(line) and hash(ev) == hash(Event.parse(line))
+    assert ev != Event.parse(line.replace("0x7e", "0x7f"))
+    assert pickle.loads(pickle.dumps(ev)) == ev and pickle.loads(pickle.dumps(ev)).fields == ev.fields
+    with pytest.raises(AttributeError):
+        ev.t_cyc = 1
+    quoted = Event.parse('E 5 gateway uart port=0 text="boot \\"ok\\""')
+    assert quoted._fields == {"port": "0", "text": 'boot "ok"'}
+    assert Event.parse("E 7 rim_fl reset").fields == {}
+    with pytest.raises(BenchError):
+        Event.parse("E 7 rim_fl")

@@ -434,9 +434,6 @@ class Pipeline:
         return self.command(can_tx_line(arbitration_id, data, extended=extended, remote=remote,
                                         dlc=dlc, node=node), kind="seq")
 
-    def set_adc(self, chip: str, channel: int, millivolts: int) -> Reply:
-        return self.command(f"adc {chip} {channel} {int(millivolts)}")
-
     def can_inject(self, what: str, value=None, *, node: str | None = None) -> Reply:
         return self.command(can_inject_line(what, value, node=node))
 
@@ -634,6 +631,39 @@ class Bench:
         if pending.error is not None:
             raise pending.error
         return pending.fields
+
+    #: a batch of commands() above this many bytes goes one by one (a batch is written
+    #: whole before its replies are read: it must fit the bench's input pipe)
+    BATCH_MAX_BYTES = 16 << 10
+
+    def commands(self, lines: list[str], on_event=None) -> list[dict]:
+        """Several commands in one write, their replies then read in order, each as
+        command() reads it (the bench executes them in arrival order: the trace and
+        the times are those of the same commands one by one); the first ERR is raised
+        once every reply is read. Fewer system calls than a command at a time and
+        than a Pipeline for a few short commands (a co-simulation step: its frames,
+        ADC values and run; cost only)."""
+        if self._closed:
+            raise BenchError("the bench is closed")
+        if sum(len(x) + 1 for x in lines) > self.BATCH_MAX_BYTES:
+            return [self.command(x, on_event) for x in lines]
+        if self._pipeline is not None:
+            self._drain_pipeline()
+        self._chan.send("\n".join(lines))
+        out, error = [], None
+        for line in lines:
+            pending = _Pending(line, on_event)
+            while not self._consume(pending, self._chan.readline()):
+                pass
+            if pending.error is not None and error is None:
+                error = pending.error
+            elif line.startswith("run"):
+                self.last_stop = pending.fields.get("stopped", "time")
+                self.last_gdb_paused_s = float(pending.fields.get("gdb_paused_s", 0.0))
+            out.append(pending.fields)
+        if error is not None:
+            raise error
+        return out
 
     def _drain_pipeline(self) -> None:
         """A pipeline's commands go out and are answered before the next command

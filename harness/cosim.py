@@ -34,7 +34,7 @@ from plant.sensor import ForwardSensor
 from plant.vehicle import COMPACT_CAR, Scene, Vehicle, fitted_pressure_model
 
 from . import dbc, paths
-from .bench import Bench, Event, F_CPU_HZ
+from .bench import Bench, Event, F_CPU_HZ, can_tx_line
 from .scenario import Scenario
 
 KMH = 1 / 3.6
@@ -317,14 +317,17 @@ class CoSim:
         self.timeline = Timeline()
         self.sensor_samples = []      # (t_s, sample) as sent
         self._adc_mv: dict = {}
-        self._pipe = None             # the bench's Pipeline while run() runs
+        self._batch = None            # the step's commands, written with its run (while run() runs)
         self.wall_s = {"bench": 0.0, "plant": 0.0}   # where the wall time goes
 
     # -- frames from the plant -------------------------------------------------
 
     def _can_send(self, frame_id: int, data: bytes, node: str) -> None:
         """A frame for the bench: with the step's run while run() runs, else at once."""
-        (self._pipe or self.bench).can_send(frame_id, data, node=node)
+        if self._batch is not None:
+            self._batch.append(can_tx_line(frame_id, data, node=node))
+        else:
+            self.bench.can_send(frame_id, data, node=node)
 
     def _send_sensor(self, smp) -> None:
         data = dbc.encode(SNS_MSG, self.counter["SNS_Object"], **sensor_signals(smp))
@@ -351,7 +354,10 @@ class CoSim:
                           (ADC_CH_CHAMBER, wheel.chamber_pressure_bar_gauge(t))):
                 mv = adc_pin_mv(p)
                 if self._adc_mv.get((chip, ch)) != mv:
-                    (self._pipe or self.bench).set_adc(chip, ch, mv)
+                    if self._batch is not None:
+                        self._batch.append(f"adc {chip} {ch} {int(mv)}")
+                    else:
+                        self.bench.set_adc(chip, ch, mv)
                     self._adc_mv[(chip, ch)] = mv
 
     # -- the loop -------------------------------------------------------------------
@@ -388,10 +394,11 @@ class CoSim:
         if bench.attached:
             bench.own_clock()
         # the frames and ADC values of a step go out with its run command in one write,
-        # their replies read together (the bench executes them in arrival order, so the
-        # trace is that of the same commands one by one); an ERR is raised at the step's
-        # flush (cost only: 1 300 round trips a ccrs_50 run were 350)
-        pipe = self._pipe = bench.pipeline()
+        # their replies read together (Bench.commands: the bench executes them in
+        # arrival order, so the trace is that of the same commands one by one; an ERR
+        # is raised once the step's replies are read). Cost only: 1 300 round trips a
+        # ccrs_50 run were 350
+        batch = self._batch = []
         self._update_adc(0.0)
         # without a timeline the loop stops only where the bench or the plant needs it
         # (frames, ADC updates, valve edges): the plant integrates across the record
@@ -406,8 +413,9 @@ class CoSim:
             target = min(end_cyc, max(bench.t_cyc + 1, math.ceil(t_next * F_CPU_HZ - 1e-6)))
             w0 = time.perf_counter()
             events: list[Event] = []
-            pipe.run_until(t_cyc=target, on_event=events.append)
-            pipe.flush()
+            batch.append(f"run {target - bench.t_cyc}")
+            bench.commands(batch, on_event=events.append)
+            batch.clear()
             w1 = time.perf_counter()
             self.wall_s["bench"] += w1 - w0
             t_next = bench.t_s
@@ -447,8 +455,9 @@ class CoSim:
                 if self.stop_bench(self):
                     self.bench_stopped_s = bench.t_s
                     break
-        pipe.flush()        # what the last step queued (the bench stopped: no run follows)
-        self._pipe = None
+        if batch:
+            bench.commands(batch)       # what the last step queued (the bench stopped: no run follows)
+        self._batch = None
         if self.bench_stopped_s is not None:
             # the plant alone from here: every link is open (or a failed rim's never
             # will be), nothing the firmware does reaches the plant any more

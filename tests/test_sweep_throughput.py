@@ -147,3 +147,34 @@ def test_an_events_fields_parsed_on_first_use_are_the_lines():
     assert Event.parse("E 7 rim_fl reset").fields == {}
     with pytest.raises(BenchError):
         Event.parse("E 7 rim_fl")
+
+
+def _step_lines(k: int) -> list[str]:
+    """A co-simulation step's commands (harness.cosim): frames, ADC values, its run."""
+    from harness.bench import can_tx_line
+    return [can_tx_line(0x100 + k, bytes([k] * 8), node="sensor"), can_tx_line(0x080, bytes(8), node="esc"),
+            f"adc rim_fl 0 {800 + k}", f"run {16_000 * (1 + k % 3)}"]
+
+
+def test_a_steps_commands_in_one_write_give_the_trace_and_times_of_one_by_one():
+    """Bench.commands (a cosim step's frames, ADC values and run in one write):
+    the same replies, trace and virtual times as the same commands one at a
+    time; an ERR among them is raised once every reply is read and the stream
+    stays in step (the next command's reply is its own)."""
+    from harness.bench import Bench, BenchError
+    with Bench() as one, Bench() as batched:
+        for b in (one, batched):
+            b.run(0.05)
+        replies_one, replies_batched = [], []
+        for k in range(12):
+            replies_one += [one.command(line) for line in _step_lines(k)]
+            replies_batched += batched.commands(_step_lines(k))
+        assert [e.line for e in batched.events] == [e.line for e in one.events]
+        assert len(one.events) > 50 and any(e.kind == "frame" and e.chip == "can" for e in one.events)
+        assert batched.t_cyc == one.t_cyc == 800_000 + 16_000 * (4 * 1 + 4 * 2 + 4 * 3)
+        strip = lambda r: {k: v for k, v in r.items() if k not in ("wall_run_s", "vt_per_wall")}  # noqa: E731
+        assert [strip(r) for r in replies_batched] == [strip(r) for r in replies_one]
+        with pytest.raises(BenchError):
+            batched.commands(["adc rim_fl 0 900", "no_such_command 1", "run 16000"])
+        assert batched.t_cyc == one.t_cyc + 16_000        # the run after the ERR ran
+        assert batched.command("run 16000")["t_cyc"] == str(one.t_cyc + 32_000)

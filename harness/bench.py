@@ -22,7 +22,6 @@ import subprocess
 import tempfile
 import time
 from collections import deque
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Mapping
 
@@ -94,15 +93,51 @@ def parse_fields(text: str) -> dict[str, object]:
     return out
 
 
-@dataclass(frozen=True)
 class Event:
-    """One line of the bench's trace."""
+    """One line of the bench's trace.
 
-    t_cyc: int
-    chip: str
-    kind: str
-    fields: dict = field(compare=False)
-    line: str = field(compare=True, repr=False)
+    ``fields`` is parsed from the line on first use: a run keeps every event
+    (12 000 in a ccrs_50 run) and most are never looked into (cost only,
+    docs/sweeps.md "Throughput"). A line with a quoted value is parsed at once,
+    so a malformed one fails where it is read, as before. Equal and hashed by
+    (t_cyc, chip, kind, line), immutable like the frozen dataclass it was."""
+
+    __slots__ = ("t_cyc", "chip", "kind", "_fields", "line", "_rest")
+
+    def __init__(self, t_cyc: int, chip: str, kind: str, fields: dict | None = None, line: str = "",
+                 _rest: str | None = None):
+        set_ = object.__setattr__
+        set_(self, "t_cyc", t_cyc)
+        set_(self, "chip", chip)
+        set_(self, "kind", kind)
+        set_(self, "_fields", fields)
+        set_(self, "line", line)
+        set_(self, "_rest", _rest)
+
+    @property
+    def fields(self) -> dict:
+        f = self._fields
+        if f is None:
+            f = parse_fields(self._rest or "")
+            object.__setattr__(self, "_fields", f)
+        return f
+
+    def __setattr__(self, name, value):
+        raise AttributeError(f"Event is immutable: cannot set {name!r}")
+
+    def __eq__(self, other):
+        if other.__class__ is not self.__class__:
+            return NotImplemented
+        return (self.t_cyc, self.chip, self.kind, self.line) == (other.t_cyc, other.chip, other.kind, other.line)
+
+    def __hash__(self):
+        return hash((self.t_cyc, self.chip, self.kind, self.line))
+
+    def __repr__(self):
+        return f"Event(t_cyc={self.t_cyc!r}, chip={self.chip!r}, kind={self.kind!r}, fields={self.fields!r})"
+
+    def __reduce__(self):
+        return (Event, (self.t_cyc, self.chip, self.kind, self.fields, self.line))
 
     @property
     def t_s(self) -> float:
@@ -115,7 +150,9 @@ class Event:
         if len(parts) < 4 or parts[0] != "E":
             raise BenchError(f"malformed event line from the bench: {line!r}")
         rest = parts[4] if len(parts) == 5 else ""
-        return cls(int(parts[1]), parts[2], parts[3], parse_fields(rest), line)
+        if '"' in rest:
+            return cls(int(parts[1]), parts[2], parts[3], parse_fields(rest), line)
+        return cls(int(parts[1]), parts[2], parts[3], None, line, rest)
 
 
 def gdb_args(gdb: Mapping[str, int] | None) -> list[str]:
@@ -619,6 +656,39 @@ class Bench:
         if pending.error is not None:
             raise pending.error
         return pending.fields
+
+    #: a batch of commands() above this many bytes goes one by one (a batch is written
+    #: whole before its replies are read: it must fit the bench's input pipe)
+    BATCH_MAX_BYTES = 16 << 10
+
+    def commands(self, lines: list[str], on_event=None) -> list[dict]:
+        """Several commands in one write, their replies then read in order, each as
+        command() reads it (the bench executes them in arrival order: the trace and
+        the times are those of the same commands one by one); the first ERR is raised
+        once every reply is read. Fewer system calls than a command at a time and
+        than a Pipeline for a few short commands (a co-simulation step: its frames,
+        ADC values and run; cost only)."""
+        if self._closed:
+            raise BenchError("the bench is closed")
+        if sum(len(x) + 1 for x in lines) > self.BATCH_MAX_BYTES:
+            return [self.command(x, on_event) for x in lines]
+        if self._pipeline is not None:
+            self._drain_pipeline()
+        self._chan.send("\n".join(lines))
+        out, error = [], None
+        for line in lines:
+            pending = _Pending(line, on_event)
+            while not self._consume(pending, self._chan.readline()):
+                pass
+            if pending.error is not None and error is None:
+                error = pending.error
+            elif line.startswith("run"):
+                self.last_stop = pending.fields.get("stopped", "time")
+                self.last_gdb_paused_s = float(pending.fields.get("gdb_paused_s", 0.0))
+            out.append(pending.fields)
+        if error is not None:
+            raise error
+        return out
 
     def _drain_pipeline(self) -> None:
         """A pipeline's commands go out and are answered before the next command

@@ -34,7 +34,7 @@ from plant.sensor import ForwardSensor
 from plant.vehicle import COMPACT_CAR, Scene, Vehicle, fitted_pressure_model
 
 from . import dbc, paths
-from .bench import Bench, Event, F_CPU_HZ
+from .bench import Bench, Event, F_CPU_HZ, can_tx_line
 from .scenario import Scenario
 
 KMH = 1 / 3.6
@@ -44,6 +44,7 @@ RECORD_S = 0.005              # plot resolution
 STOP_CHECK_S = 0.05           # how often a run's stop_bench is asked, once every valve has opened
 WHEELS = ("FL", "FR", "RL", "RR")
 RIM_CHIP = {w: f"rim_{w.lower()}" for w in WHEELS}
+RIM_WHEEL = {chip: w for w, chip in RIM_CHIP.items()}
 VALVE_PIN = "B5"
 # the rim's pressure sensors (firmware/common/adc.h): 0.5-4.5 V ratiometric for
 # 0-10 bar absolute, through a 1/3 divider to the ADC pin
@@ -52,6 +53,7 @@ SENSOR_MV_PER_BAR = 400.0
 ADC_DIVIDER = 3.0
 ADC_CH_TYRE, ADC_CH_CHAMBER = 0, 1
 SPI_FRAME_START, SPI_CMD_TRIGGER = 0x7E, ord("T")
+SPI_FRAME_START_TEXT = f" mosi=0x{SPI_FRAME_START:02x} "     # as simbench's spi.c writes it
 CAN_IFS_BITS = 3
 SENSOR_NODE, ESC_NODE = "sensor", "esc"
 DC_LITRE_TO_M3 = 1e-3
@@ -315,27 +317,35 @@ class CoSim:
         self.timeline = Timeline()
         self.sensor_samples = []      # (t_s, sample) as sent
         self._adc_mv: dict = {}
+        self._batch = None            # the step's commands, written with its run (while run() runs)
         self.wall_s = {"bench": 0.0, "plant": 0.0}   # where the wall time goes
 
     # -- frames from the plant -------------------------------------------------
 
+    def _can_send(self, frame_id: int, data: bytes, node: str) -> None:
+        """A frame for the bench: with the step's run while run() runs, else at once."""
+        if self._batch is not None:
+            self._batch.append(can_tx_line(frame_id, data, node=node))
+        else:
+            self.bench.can_send(frame_id, data, node=node)
+
     def _send_sensor(self, smp) -> None:
         data = dbc.encode(SNS_MSG, self.counter["SNS_Object"], **sensor_signals(smp))
         self.counter["SNS_Object"] += 1
-        self.bench.can_send(SNS_MSG.frame_id, data, node=SENSOR_NODE)
+        self._can_send(SNS_MSG.frame_id, data, SENSOR_NODE)
         self._send_authenticator(SNS_MSG, data, SENSOR_NODE)
         self.sensor_samples.append((self.bench.t_s, smp))
 
     def _send_esc(self, t: float) -> None:
         data = dbc.encode(ESC_MSG, self.counter["ESC_VehicleDynamics"], **esc_signals(self.plant, t))
         self.counter["ESC_VehicleDynamics"] += 1
-        self.bench.can_send(ESC_MSG.frame_id, data, node=ESC_NODE)
+        self._can_send(ESC_MSG.frame_id, data, ESC_NODE)
         self._send_authenticator(ESC_MSG, data, ESC_NODE)
 
     def _send_authenticator(self, msg, data: bytes, node: str) -> None:
         if self.secoc is not None:
             mac_id, mac = self.secoc.seal(msg.name, data)
-            self.bench.can_send(mac_id, mac, node=node)     # the same node: right behind it
+            self._can_send(mac_id, mac, node)     # the same node: right behind it
 
     def _update_adc(self, t: float) -> None:
         for w, wheel in self.plant.wheels.items():
@@ -344,7 +354,10 @@ class CoSim:
                           (ADC_CH_CHAMBER, wheel.chamber_pressure_bar_gauge(t))):
                 mv = adc_pin_mv(p)
                 if self._adc_mv.get((chip, ch)) != mv:
-                    self.bench.set_adc(chip, ch, mv)
+                    if self._batch is not None:
+                        self._batch.append(f"adc {chip} {ch} {int(mv)}")
+                    else:
+                        self.bench.set_adc(chip, ch, mv)
                     self._adc_mv[(chip, ch)] = mv
 
     # -- the loop -------------------------------------------------------------------
@@ -352,10 +365,11 @@ class CoSim:
     def _valve_edges(self, events: list[Event]) -> list[tuple[float, str]]:
         out = []
         for e in events:
-            if e.kind == "pin" and e.fields.get("pin") == VALVE_PIN and e.fields.get("level") == "1":
-                for w, chip in RIM_CHIP.items():
-                    if e.chip == chip and w not in self.opened:
-                        out.append((e.t_s, w))
+            # the chip and kind first: an event's fields are parsed on first use (cost only)
+            w = RIM_WHEEL.get(e.chip)
+            if (w is not None and e.kind == "pin" and w not in self.opened and e.fields.get("pin") == VALVE_PIN
+                    and e.fields.get("level") == "1"):
+                out.append((e.t_s, w))
         return sorted(out)
 
     def _record(self, t: float) -> None:
@@ -379,6 +393,12 @@ class CoSim:
         bench.air_config(loss=sc["radio"]["frame_loss"], seed=sc["radio"]["seed"])
         if bench.attached:
             bench.own_clock()
+        # the frames and ADC values of a step go out with its run command in one write,
+        # their replies read together (Bench.commands: the bench executes them in
+        # arrival order, so the trace is that of the same commands one by one; an ERR
+        # is raised once the step's replies are read). Cost only: 1 300 round trips a
+        # ccrs_50 run were 350
+        batch = self._batch = []
         self._update_adc(0.0)
         # without a timeline the loop stops only where the bench or the plant needs it
         # (frames, ADC updates, valve edges): the plant integrates across the record
@@ -392,7 +412,10 @@ class CoSim:
             # whole cycles, always forward: a time between two cycles goes to the next
             target = min(end_cyc, max(bench.t_cyc + 1, math.ceil(t_next * F_CPU_HZ - 1e-6)))
             w0 = time.perf_counter()
-            events = bench.run_until(t_cyc=target)
+            events: list[Event] = []
+            batch.append(f"run {target - bench.t_cyc}")
+            bench.commands(batch, on_event=events.append)
+            batch.clear()
             w1 = time.perf_counter()
             self.wall_s["bench"] += w1 - w0
             t_next = bench.t_s
@@ -432,6 +455,9 @@ class CoSim:
                 if self.stop_bench(self):
                     self.bench_stopped_s = bench.t_s
                     break
+        if batch:
+            bench.commands(batch)       # what the last step queued (the bench stopped: no run follows)
+        self._batch = None
         if self.bench_stopped_s is not None:
             # the plant alone from here: every link is open (or a failed rim's never
             # will be), nothing the firmware does reaches the plant any more
@@ -456,9 +482,16 @@ def _first(events, pred):
 def analyse(sim: CoSim) -> dict:
     """The trigger and its stages, from the bench's trace (virtual time)."""
     ev = sim.bench.events
-    spi = [e for e in ev if e.kind == "spi" and e.chip == "gateway"]
+    by_chip: dict[str, list] = {}       # one pass over the trace, each search over its chip's events
+    for e in ev:
+        by_chip.setdefault(e.chip, []).append(e)
+    spi = [e for e in by_chip.get("gateway", ()) if e.kind == "spi"]
     trig = None
     for i in range(len(spi) - 2):
+        # spi.c writes mosi=0x%02x: a line without the frame start's text is not one (cost
+        # only: 5 500 SPI bytes a run, their fields parsed only for the candidates)
+        if SPI_FRAME_START_TEXT not in spi[i].line:
+            continue
         if int(spi[i].fields["mosi"], 16) == SPI_FRAME_START and int(spi[i + 2].fields["mosi"], 16) == SPI_CMD_TRIGGER:
             trig = spi[i]
             break
@@ -468,10 +501,11 @@ def analyse(sim: CoSim) -> dict:
         return out
     t_spi = int(trig.fields["t0"])
     out["trigger_time_s"] = round(t_spi / F_CPU_HZ, 6)
-    sensor_frames = [e for e in ev if e.chip == "can" and e.kind == "frame" and e.fields.get("src") == SENSOR_NODE
-                     and e.t_cyc <= t_spi]
+    sensor_frames = [e for e in by_chip.get("can", ()) if e.kind == "frame" and e.t_cyc <= t_spi
+                     and e.fields.get("src") == SENSOR_NODE]
     deciding = sensor_frames[-1] if sensor_frames else None
-    air_tx = _first(ev, lambda e: e.chip == "air" and e.kind == "frame" and e.fields.get("src") == "transmitter"
+    air = by_chip.get("air", [])
+    air_tx = _first(air, lambda e: e.kind == "frame" and e.fields.get("src") == "transmitter"
                     and int(e.fields["t0"]) >= t_spi)
     ms = 1000.0 / F_CPU_HZ
     if deciding is not None:
@@ -480,15 +514,15 @@ def analyse(sim: CoSim) -> dict:
         out["stages_ms"]["decision_to_radio_tx"] = round((int(air_tx.fields["t0"]) - t_spi) * ms, 4)
         out["stages_ms"]["radio_air_time"] = round((air_tx.t_cyc - int(air_tx.fields["t0"])) * ms, 4)
     for w, chip in RIM_CHIP.items():
-        edge = _first(ev, lambda e: e.chip == chip and e.kind == "pin" and e.fields.get("pin") == VALVE_PIN
-                      and e.fields.get("level") == "1" and e.t_cyc >= t_spi)
+        edge = _first(by_chip.get(chip, ()), lambda e: e.kind == "pin" and e.t_cyc >= t_spi
+                      and e.fields.get("pin") == VALVE_PIN and e.fields.get("level") == "1")
         if edge is None:
             continue
         out["valve_open_s"][w] = round(edge.t_s, 6)
         if deciding is not None:
             out["latency_ms"][w] = round((edge.t_cyc - deciding.t_cyc) * ms, 4)
-        rx = [e for e in ev if e.chip == "air" and e.kind == "rx" and e.fields.get("dst") == chip
-              and e.fields.get("ok") == "1" and t_spi <= e.t_cyc <= edge.t_cyc]
+        rx = [e for e in air if e.kind == "rx" and t_spi <= e.t_cyc <= edge.t_cyc and e.fields.get("dst") == chip
+              and e.fields.get("ok") == "1"]
         if rx:
             out["stages_ms"][f"rx_end_to_valve_{w}"] = round((edge.t_cyc - rx[-1].t_cyc) * ms, 4)
     return out

@@ -121,3 +121,60 @@ def test_the_pressure_ahead_is_what_the_wheel_commits_later():
     ahead = [wh.tyre_pressure_ahead_bar_gauge(t) for t in ts]
     wh.advance_to(1.0)
     assert ahead == [wh.tyre_pressure_bar_gauge(t) for t in ts]
+
+
+def test_an_events_fields_parsed_on_first_use_are_the_lines():
+    """harness.bench.Event parses its fields when first asked (cost only): the same
+    dict as parse_fields of the line's rest, equal and hashed as the line, immutable,
+    picklable; a line with a quoted value is parsed at once (a malformed one fails
+    where it is read)."""
+    import pickle
+
+    from harness.bench import BenchError, Event, parse_fields
+    line = "E 83148 gateway spi t0=83116 mosi=0x7e miso=0x00 cyc_per_bit=4 slave=transmitter"
+    ev = Event.parse(line)
+    assert (ev.t_cyc, ev.chip, ev.kind, ev.line) == (83148, "gateway", "spi", line)
+    assert ev._fields is None                       # not parsed yet
+    assert ev.fields == parse_fields(line.split(" ", 4)[4]) == {
+        "t0": "83116", "mosi": "0x7e", "miso": "0x00", "cyc_per_bit": "4", "slave": "transmitter"}
+    assert ev == Event.parse(line) and hash(ev) == hash(Event.parse(line))
+    assert ev != Event.parse(line.replace("0x7e", "0x7f"))
+    assert pickle.loads(pickle.dumps(ev)) == ev and pickle.loads(pickle.dumps(ev)).fields == ev.fields
+    with pytest.raises(AttributeError):
+        ev.t_cyc = 1
+    quoted = Event.parse('E 5 gateway uart port=0 text="boot \\"ok\\""')
+    assert quoted._fields == {"port": "0", "text": 'boot "ok"'}
+    assert Event.parse("E 7 rim_fl reset").fields == {}
+    with pytest.raises(BenchError):
+        Event.parse("E 7 rim_fl")
+
+
+def _step_lines(k: int) -> list[str]:
+    """A co-simulation step's commands (harness.cosim): frames, ADC values, its run."""
+    from harness.bench import can_tx_line
+    return [can_tx_line(0x100 + k, bytes([k] * 8), node="sensor"), can_tx_line(0x080, bytes(8), node="esc"),
+            f"adc rim_fl 0 {800 + k}", f"run {16_000 * (1 + k % 3)}"]
+
+
+def test_a_steps_commands_in_one_write_give_the_trace_and_times_of_one_by_one():
+    """Bench.commands (a cosim step's frames, ADC values and run in one write):
+    the same replies, trace and virtual times as the same commands one at a
+    time; an ERR among them is raised once every reply is read and the stream
+    stays in step (the next command's reply is its own)."""
+    from harness.bench import Bench, BenchError
+    with Bench() as one, Bench() as batched:
+        for b in (one, batched):
+            b.run(0.05)
+        replies_one, replies_batched = [], []
+        for k in range(12):
+            replies_one += [one.command(line) for line in _step_lines(k)]
+            replies_batched += batched.commands(_step_lines(k))
+        assert [e.line for e in batched.events] == [e.line for e in one.events]
+        assert len(one.events) > 50 and any(e.kind == "frame" and e.chip == "can" for e in one.events)
+        assert batched.t_cyc == one.t_cyc == 800_000 + 16_000 * (4 * 1 + 4 * 2 + 4 * 3)
+        strip = lambda r: {k: v for k, v in r.items() if k not in ("wall_run_s", "vt_per_wall")}  # noqa: E731
+        assert [strip(r) for r in replies_batched] == [strip(r) for r in replies_one]
+        with pytest.raises(BenchError):
+            batched.commands(["adc rim_fl 0 900", "no_such_command 1", "run 16000"])
+        assert batched.t_cyc == one.t_cyc + 16_000        # the run after the ERR ran
+        assert batched.command("run 16000")["t_cyc"] == str(one.t_cyc + 32_000)

@@ -84,3 +84,43 @@ def test_a_speed_after_a_gap_beyond_the_timeout_has_no_history_to_follow(lib):  
                    now=late) == ACCEPTED
     got = MSG["ESC_VehicleDynamics"].decode(rx.latest(CH_DYNAMICS))
     assert got["ESC_VehicleSpeed"] == pytest.approx(27.78, abs=0.01)
+
+
+RX_TIMING_NOMINAL, RX_TIMING_LATE = 0, 1        # rx_check.h enum rx_timing
+RX_TIMING_HOLD_MS = 500                          # rx_check.h
+
+
+def test_a_late_frame_s_late_is_held_500_ms_and_then_released(lib):  # noqa: F811
+    """rx_check.h: Late for RX_TIMING_HOLD_MS (500 ms) after a frame came later
+    than the timeout, then (the cycle still nominal) Nominal again, whatever
+    instants the poll runs at (here 1 ms after each 10 ms frame: never exactly
+    500 ms after the late one). (A mutant that released the hold only at exactly
+    500 ms survived: the sensor stayed Late for good.)"""
+    rx = Rx(lib)
+    stream(rx, "SNS_Object", start=0, n=3)                         # 0, 10, 20 ms
+    late_at = 20 + timeout_ms("SNS_Object") + 10                   # no poll ran in between
+    assert rx.send("SNS_Object", frame("SNS_Object", 3), now=late_at) == ACCEPTED
+    rx.poll(late_at + 1)
+    assert rx.timing(CH_SENSOR) == RX_TIMING_LATE
+    t, c = late_at, 4
+    while t < late_at + RX_TIMING_HOLD_MS + 100:
+        t += 10
+        assert rx.send("SNS_Object", frame("SNS_Object", c % 16), now=t) == ACCEPTED
+        rx.poll(t + 1)
+        c += 1
+        want = RX_TIMING_LATE if t + 1 - late_at < RX_TIMING_HOLD_MS else RX_TIMING_NOMINAL
+        assert rx.timing(CH_SENSOR) == want, (t, rx.timing(CH_SENSOR))
+
+
+def test_a_command_is_held_to_no_cycle_even_six_hours_apart(lib):  # noqa: F811
+    """TST_Command has no cycle (no GenMsgCycleTime in the DBC, timeout 0): no
+    early or late check applies to it, so a command 6 h after the last, when the
+    32-bit difference of the CAN timer's 10 us stamps has passed 2^31 and reads
+    negative, is taken like any other. (A mutant that timed every input's frames
+    survived: it dropped that command as TooEarly.)"""
+    assert MSG["TST_Command"].cycle_time in (None, 0)
+    rx = Rx(lib)
+    assert rx.send("TST_Command", frame("TST_Command", 0), now=0) in (ACCEPTED, SYNCED)
+    six_hours_ms = 6 * 3600 * 1000      # 2.16e9 ticks > 2^31
+    assert rx.send("TST_Command", frame("TST_Command", 1), now=six_hours_ms) == ACCEPTED
+    assert rx.counters()["too_early"] == 0

@@ -109,7 +109,10 @@ def test_send_does_not_wait_and_wait_reads_up_to_its_reply_only():
         p.can_send(0x123, bytes(8))
         first = p.run(0.002)
         p.can_send(0x124, bytes(8))
-        second = p.run(0.002)
+        # second's reply must not have come when send() reads what has: a run of 2
+        # virtual s costs the bench ~0.1 CPU s, against microseconds here (with a
+        # 2 ms run both replies were sometimes read by send() already: 1 in 6)
+        second = p.run(2.0)
         p.send()
         assert p.in_flight <= 4
         p.wait(first)
@@ -119,7 +122,7 @@ def test_send_does_not_wait_and_wait_reads_up_to_its_reply_only():
         assert [line for line in lines if " can frame id=0x123 " in line]
         assert not [line for line in lines if " can frame id=0x124 " in line]
         p.flush()
-        assert second.done and b.t_cyc == t_first + 32000
+        assert second.done and b.t_cyc == t_first + 32_000_000
         assert [line for line in lines if " can frame id=0x124 " in line]
 
 

@@ -174,3 +174,26 @@ def test_with_every_mark_used_the_reservation_starts_at_boot_even_on_a_busy_eepr
     rim = Rim(lib, wheel=0, fresh=False, settle=False)
     assert rim.load == 1                            # ECTR_BLANK: a fresh counter store
     assert lib.h_rim_writing()                      # the reservation is under way
+
+
+def test_a_reloaded_store_continues_its_sequence(lib):  # noqa: F811
+    """eeprom_counter.h: each update goes to the older of the two slots with the
+    newer slot's sequence + 1, and a load takes the slot of the higher sequence.
+    After a reset the store is loaded afresh (the AVR's .bss is zeroed; here a
+    blank store at another address is loaded in between, which zeroes the host
+    library's struct the same way): the first update after the reload must
+    continue the loaded sequence, or the next reload finds the older slot and the
+    value goes back (for a replay floor: a window for replays). (A mutant that did
+    not load the sequence survived: every test reloaded in the same process.)"""
+    lib.h_ee_fill(0xFF)
+    lib.h_ee_power_on()
+    assert lib.h_ectr_load(0x200) == 1                  # ECTR_BLANK
+    for v in (10, 20, 30):                              # slots 0, 1, 0: sequences 1, 2, 3
+        assert lib.h_ectr_begin(v)
+        lib.h_ectr_run(1000)
+    assert lib.h_ectr_load(0x300) == 1                  # the reset: another, blank store
+    assert lib.h_ectr_load(0x200) == 0 and lib.h_ectr_committed() == 30     # ECTR_LOADED
+    assert lib.h_ectr_begin(40)
+    lib.h_ectr_run(1000)
+    assert lib.h_ectr_load(0x300) == 1
+    assert lib.h_ectr_load(0x200) == 0 and lib.h_ectr_committed() == 40

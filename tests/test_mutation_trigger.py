@@ -197,3 +197,79 @@ def test_a_reloaded_store_continues_its_sequence(lib):  # noqa: F811
     lib.h_ectr_run(1000)
     assert lib.h_ectr_load(0x300) == 1
     assert lib.h_ectr_load(0x200) == 0 and lib.h_ectr_committed() == 40
+
+
+# ---- the SPI link's master side (gateway/gw_link.c over common/trigger_link.c) ----
+TL_CMD_TRIGGER, TL_CMD_READ_DLV = 0x54, 0x52         # trigger_link.h: 'T', 'R'
+TL_OVERHEAD, TL_DLV_PAYLOAD = 6, 18                   # START LEN CMD SEQ CRC CRC; the report's payload
+TL_RESP_MISO_OFFSET = 3                               # trigger_link.h
+
+
+def _link(lib, seq0: int, *, echo: bool, miso: bytes = b""):
+    lib.h_tl_master_init(seq0)
+    lib.h_tl_slave(echo, miso, len(miso))
+
+
+def _mosi(lib) -> bytes:
+    buf = ctypes.create_string_buffer(64)
+    n = lib.h_tl_last_mosi(buf)                 # (before buf.raw is read)
+    return buf.raw[:n]
+
+
+def _frame_head(lib, frame: bytes) -> tuple[int, int, int]:
+    c, s, pl = ctypes.c_uint8(), ctypes.c_uint8(), ctypes.c_uint8()
+    assert lib.h_tl_decode(frame, len(frame), ctypes.byref(c), ctypes.byref(s), ctypes.byref(pl))
+    return c.value, s.value, pl.value
+
+
+def test_a_trigger_s_echo_is_checked_byte_by_byte(lib):  # noqa: F811
+    """trigger_link.h: the slave answers each byte of the TRIGGER with the byte
+    before it XOR 0xFF; the gateway calls the frame taken only if every byte
+    after the first is that echo (gw_link.c repeats it otherwise). (A mutant that
+    inverted the byte test survived: no host test had a master and a slave.)"""
+    ok = ctypes.c_bool()
+    _link(lib, 0, echo=True)
+    lib.h_tl_send_trigger_echo(1, 0x0F, ctypes.byref(ok))
+    assert ok.value
+    _link(lib, 0, echo=False, miso=bytes(16))         # a slave off the bus: MISO low
+    lib.h_tl_send_trigger_echo(1, 0x0F, ctypes.byref(ok))
+    assert not ok.value
+
+
+def test_a_repeated_trigger_is_the_same_frame(lib):  # noqa: F811
+    """gw_link.h: a TRIGGER is repeated unchanged (same SEQ, event, wheels), which
+    is what lets the transmitter take a repeat as the delivery it runs. (A mutant
+    that passed event and SEQ swapped to the frame survived.)"""
+    ok = ctypes.c_bool()
+    _link(lib, 40, echo=True)
+    seq = lib.h_tl_send_trigger_echo(3, 0x0F, ctypes.byref(ok))
+    first = _mosi(lib)
+    assert _frame_head(lib, first)[:2] == (TL_CMD_TRIGGER, seq) and seq == 41
+    assert lib.h_tl_repeat_trigger(seq, 3, 0x0F)
+    assert _mosi(lib) == first
+
+
+def test_a_report_read_is_a_fresh_request_then_zeros(lib):  # noqa: F811
+    """trigger_link.h: a read is the request frame (its own SEQ, the link's next)
+    and then zero bytes while the slave's response comes back on MISO from byte
+    TL_RESP_MISO_OFFSET. (Mutants that left the bytes after the request unset, or
+    counted the SEQ down, survived.)"""
+    ok = ctypes.c_bool()
+    _link(lib, 6, echo=True)
+    lib.h_tl_send_trigger_echo(1, 0x0F, ctypes.byref(ok))    # leaves its frames on the stack
+    _link(lib, 7, echo=False, miso=bytes([0xA5] * 40))
+    ev, conf = ctypes.c_uint8(), ctypes.c_uint8()
+    assert not lib.h_tl_read_delivery(ctypes.byref(ev), ctypes.byref(conf))   # no valid response
+    mosi = _mosi(lib)
+    assert len(mosi) == TL_RESP_MISO_OFFSET + TL_OVERHEAD + TL_DLV_PAYLOAD
+    assert _frame_head(lib, mosi[:TL_OVERHEAD]) == (TL_CMD_READ_DLV, 8, 0)
+    assert mosi[TL_OVERHEAD:] == bytes(len(mosi) - TL_OVERHEAD)
+
+
+def test_a_delivery_report_of_another_length_is_refused(lib):  # noqa: F811
+    """trigger_link.h: the delivery report's payload is TL_DLV_PAYLOAD (18) bytes;
+    a CRC-valid frame of another length is not one (the fuzz target spi_link
+    feeds such frames; a mutant that refused only shorter ones survived)."""
+    assert lib.h_tl_delivery_decode(bytes(TL_DLV_PAYLOAD), TL_DLV_PAYLOAD)
+    assert not lib.h_tl_delivery_decode(bytes(TL_DLV_PAYLOAD + 1), TL_DLV_PAYLOAD + 1)
+    assert not lib.h_tl_delivery_decode(bytes(TL_DLV_PAYLOAD), TL_DLV_PAYLOAD - 1)

@@ -118,6 +118,16 @@ def lib(run_make):
                                ctypes.c_uint16, ctypes.c_uint32, u8p, ctypes.c_uint8, u8p]
     L.h_radio_nonce.argtypes = [u8p, ctypes.c_uint32, ctypes.c_uint8, u8p]
     L.h_tl_encode.restype = ctypes.c_uint8
+    L.h_tl_master_init.argtypes = [ctypes.c_uint8]
+    L.h_tl_slave.argtypes = [ctypes.c_bool, ctypes.c_char_p, ctypes.c_uint8]
+    L.h_tl_last_mosi.restype = ctypes.c_uint8
+    L.h_tl_send_trigger_echo.restype = ctypes.c_uint8
+    L.h_tl_send_trigger_echo.argtypes = [ctypes.c_uint8, ctypes.c_uint8, ctypes.c_void_p]
+    L.h_tl_repeat_trigger.restype = ctypes.c_bool
+    L.h_tl_repeat_trigger.argtypes = [ctypes.c_uint8] * 3
+    L.h_tl_read_delivery.restype = ctypes.c_bool
+    L.h_tl_delivery_decode.restype = ctypes.c_bool
+    L.h_tl_delivery_decode.argtypes = [ctypes.c_char_p, ctypes.c_uint8]
     return L
 
 

@@ -177,6 +177,53 @@ int h_tl_decode(const uint8_t *buf, uint8_t len, uint8_t *cmd, uint8_t *seq, uin
     return tl_decode(buf, len, cmd, seq, plen) ? 1 : 0;
 }
 
+/* ---- SPI link, the master's side (the gateway's gw_link) over a scripted slave */
+#define H_XFER_MAX 64u
+static uint8_t h_xfer_tx[H_XFER_MAX];
+static uint8_t h_xfer_len;
+static bool h_slave_echo;                   /* each MISO byte: the MOSI byte before it XOR 0xFF */
+static uint8_t h_slave_miso[H_XFER_MAX];    /* else these bytes */
+static struct trigger_link h_link;
+
+static void h_xfer(const uint8_t *tx, uint8_t *rx, uint8_t n)
+{
+    h_xfer_len = n;
+    for (uint8_t i = 0; i < n && i < H_XFER_MAX; i++) {
+        h_xfer_tx[i] = tx[i];
+        rx[i] = h_slave_echo ? (i ? (uint8_t)(tx[i - 1u] ^ 0xFFu) : 0u) : h_slave_miso[i];
+    }
+}
+
+void h_tl_master_init(uint8_t seq) { tl_init(&h_link, h_xfer); h_link.seq = seq; }
+void h_tl_slave(bool echo, const uint8_t *miso, uint8_t n)
+{
+    h_slave_echo = echo;
+    memset(h_slave_miso, 0, sizeof h_slave_miso);
+    memcpy(h_slave_miso, miso, n < H_XFER_MAX ? n : H_XFER_MAX);
+}
+uint8_t h_tl_last_mosi(uint8_t *out) { memcpy(out, h_xfer_tx, h_xfer_len); return h_xfer_len; }
+uint8_t h_tl_send_trigger_echo(uint8_t event, uint8_t mask, bool *echo_ok)
+{
+    return tl_send_trigger_echo(&h_link, event, mask, echo_ok);
+}
+bool h_tl_repeat_trigger(uint8_t seq, uint8_t event, uint8_t mask)
+{
+    return tl_repeat_trigger(&h_link, seq, event, mask);
+}
+bool h_tl_read_delivery(uint8_t *event, uint8_t *confirmed)
+{
+    struct tl_delivery d;
+    bool ok = tl_read_delivery(&h_link, &d);
+    *event = d.event;
+    *confirmed = d.confirmed;
+    return ok;
+}
+bool h_tl_delivery_decode(const uint8_t *p, uint8_t plen)
+{
+    struct tl_delivery d;
+    return tl_delivery_decode(p, plen, &d);
+}
+
 /* ---- ADC ------------------------------------------------------------------- */
 uint16_t h_adc_code_to_mbar(uint16_t code) { return adc_code_to_mbar(code); }
 uint16_t h_adc_code_to_sensor_mv(uint16_t code) { return adc_code_to_sensor_mv(code); }

@@ -225,15 +225,17 @@ def _frame_head(lib, frame: bytes) -> tuple[int, int, int]:
 def test_a_trigger_s_echo_is_checked_byte_by_byte(lib):  # noqa: F811
     """trigger_link.h: the slave answers each byte of the TRIGGER with the byte
     before it XOR 0xFF; the gateway calls the frame taken only if every byte
-    after the first is that echo (gw_link.c repeats it otherwise). (A mutant that
-    inverted the byte test survived: no host test had a master and a slave.)"""
+    after the first is that echo (gw_link.c repeats it otherwise). (Mutants that
+    inverted the byte test, or took any byte above the echo, survived: no host
+    test had a master and a slave.)"""
     ok = ctypes.c_bool()
     _link(lib, 0, echo=True)
     lib.h_tl_send_trigger_echo(1, 0x0F, ctypes.byref(ok))
     assert ok.value
-    _link(lib, 0, echo=False, miso=bytes(16))         # a slave off the bus: MISO low
-    lib.h_tl_send_trigger_echo(1, 0x0F, ctypes.byref(ok))
-    assert not ok.value
+    for level in (0x00, 0xFF):                        # a slave off the bus: MISO low, or pulled up
+        _link(lib, 0, echo=False, miso=bytes([level]) * 16)
+        lib.h_tl_send_trigger_echo(1, 0x0F, ctypes.byref(ok))
+        assert not ok.value, hex(level)
 
 
 def test_a_repeated_trigger_is_the_same_frame(lib):  # noqa: F811

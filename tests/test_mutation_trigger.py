@@ -60,7 +60,7 @@ def test_encryption_only_is_the_ctr_keystream(lib, n):  # noqa: F811
 
 # ---- rim_logic.c: the reject classes of GW_RimStatus, the EEPROM handshake ----------------
 
-from test_rim_logic import REJECTS, RV, Rim, frame, trigger, vehicle_record  # noqa: E402
+from test_rim_logic import RIM_FIRE, RIM_STALE, REJECTS, RV, Rim, frame, trigger, vehicle_record  # noqa: E402
 
 # rim_logic.h RIM_REJ_CLASS_*: which verdicts each class of the rim's status adds up
 REJ_CLASS = {0: ("BAD_MIC", "AES_FAULT"), 1: ("REPLAY", "NO_COUNTER", "BEYOND_CEILING"),
@@ -275,3 +275,20 @@ def test_a_delivery_report_of_another_length_is_refused(lib):  # noqa: F811
     assert lib.h_tl_delivery_decode(bytes(TL_DLV_PAYLOAD), TL_DLV_PAYLOAD)
     assert not lib.h_tl_delivery_decode(bytes(TL_DLV_PAYLOAD + 1), TL_DLV_PAYLOAD + 1)
     assert not lib.h_tl_delivery_decode(bytes(TL_DLV_PAYLOAD), TL_DLV_PAYLOAD - 1)
+
+
+def test_a_stale_frame_tells_its_trigger_or_none(lib):  # noqa: F811
+    """rim_logic.h: on RIM_REJECTED_STALE (authentic, at or below the floor) the
+    trigger holds the stale trigger, which the rim answers with a REJECT notice
+    carrying its floor (the transmitter's resync after a rim reset), or a wheel
+    mask of 0 when the stale frame was no trigger (nothing to answer). (Mutants
+    that inverted the trigger's decode there, or left a mask of 1 for a frame
+    that is none, survived: no test looked at the stale frame's trigger.)"""
+    lib.h_rim_last_mask.restype = ctypes.c_uint8
+    rim = Rim(lib, wheel=0)
+    fire = frame(trigger(event=2, mask=0x0F), 10)
+    assert rim.rx(fire) == (RIM_FIRE, RV["OK"])
+    assert rim.rx(fire) == (RIM_STALE, RV["REPLAY"])
+    assert lib.h_rim_last_mask() == 0x0F
+    assert rim.rx(frame(bytes([0x7F, 0, 0, 0]), 5)) == (RIM_STALE, RV["REPLAY"])   # no known payload type
+    assert lib.h_rim_last_mask() == 0

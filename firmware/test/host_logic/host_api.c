@@ -143,15 +143,19 @@ int h_rim_init(const uint8_t *cfg, uint8_t wheel)
     return (int)rim.load;
 }
 
+static uint8_t h_rim_mask = 0xFFu;      /* the last frame's trigger wheel mask */
+
 int h_rim_frame(const uint8_t *psdu, uint8_t len, bool crc_ok, int *verdict, uint8_t *event)
 {
-    struct radio_trigger t = { 0 };
+    struct radio_trigger t = { .wheel_mask = 0xFFu };   /* not 0: a mask left unset shows */
     enum radio_verdict v;
     enum rim_action a = rim_logic_frame(&rim, psdu, len, crc_ok, &t, &v);
     *verdict = (int)v;
     *event = t.event;
+    h_rim_mask = t.wheel_mask;
     return (int)a;
 }
+uint8_t h_rim_last_mask(void) { return h_rim_mask; }
 
 void h_rim_poll(unsigned n)
 {

@@ -235,13 +235,16 @@ def test_an_esc_frame_newer_than_the_sensor_frame_is_taken_as_it_is(lib):  # noq
 
 @pytest.mark.parametrize("rel_mps, want_mps2", [
     (-20.0, 20.0 ** 2 / (2 * 40.0)),    # a standing obstacle 40 m ahead at 20 m/s: v^2 / (2 d) = 5 m/s^2
+    (-2.0, 2.0 ** 2 / (2 * 40.0)),      # closing slowly: 0.05 m/s^2
     (+5.0, 0.0),                         # one pulling away: no deceleration is required
 ])
 def test_gw_dreq_is_the_required_deceleration_or_zero(lib, rel_mps, want_mps2):  # noqa: F811
     """GW_Status GW_DReq (DBC: 0.01 m/s^2, the deceleration that stops the closing
     within the gap, docs/decision.md): v_rel^2 / (2 gap) while closing, 0 while the
-    gap opens. (Mutants that sent 0 for a positive requirement, or 0.1 m/s^2 for
-    none, survived: only bench tests read GW_DReq.)"""
+    gap opens; GW_TTC (0.01 s) gap / closing speed, NotAvailable without one.
+    (Mutants that sent 0 for a positive requirement, 0.1 m/s^2 for none, 0 below
+    0.1 m/s^2, or the TTC divided by its scale, survived: only bench tests read
+    GW_DReq and GW_TTC.)"""
     from test_gateway_timing import Chain
     c = Chain(lib)
     for k in range(3):
@@ -250,4 +253,9 @@ def test_gw_dreq_is_the_required_deceleration_or_zero(lib, rel_mps, want_mps2): 
         c.sns(t + 0.4, SNS_ObjValid=1, SNS_ObjDistance=40.0, SNS_ObjRelSpeed=rel_mps, SNS_ObjRelAccel=0.0,
               SNS_ObjQuality=90)
         c.tick(t + 1)
-    assert float(c.status()["GW_DReq"]) == pytest.approx(want_mps2, abs=0.02)
+    st = c.status()
+    assert float(st["GW_DReq"]) == pytest.approx(want_mps2, abs=0.011)
+    if rel_mps < 0:
+        assert float(st["GW_TTC"]) == pytest.approx(40.0 / -rel_mps, abs=0.02)
+    else:
+        assert str(st["GW_TTC"]) == "NotAvailable"

@@ -216,6 +216,8 @@ def test_a_trigger_without_closing_speed_is_for_deceleration_alone(lib):  # noqa
     st = c.status()
     assert str(st["GW_TTC"]) == "NotAvailable"
     assert str(st["GW_TriggerReason"]) == "DecelAboveLimit"
+    c.tick(t + 2)       # latched: GW_State says Triggered until a re-arm (DBC GW_State; a
+    assert str(c.status()["GW_State"]) == "Triggered"    # mutant that never said it survived)
 
 
 def test_an_esc_frame_newer_than_the_sensor_frame_is_taken_as_it_is(lib):  # noqa: F811

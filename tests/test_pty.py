@@ -14,6 +14,14 @@ def test_pty_carries_the_banner():
         try:
             b.run(0.01)
             data = port.read(4096)
+            # the pty's reader may come before the bench's last write has reached it (one
+            # make test run read '...auth fv=0\nsecoc'): more of the boot's virtual time,
+            # read again, until a line ends what was read (bounded in runs, not in wall time)
+            for _ in range(50):
+                if data.endswith(b"\n"):
+                    break
+                b.run(0.001)
+                data += port.read(4096)
         finally:
             port.close()
         assert data.startswith(b"gateway AT90CAN128 build ")

@@ -546,6 +546,29 @@ def test_counter_never_goes_backwards_across_cuts(lib, updates):
         value = got
 
 
+@pytest.mark.xfail(strict=True, reason="a known bug (2026-12-17): a torn slot whose CRC-16 collides is loaded")
+def test_two_torn_updates_never_load_a_value_never_written(lib):
+    """Found by the property test above (hypothesis, make test of 2026-12-17): from a
+    blank store, an update of 272 cut at its 8th byte write (that byte torn to 121),
+    then one of 1255 cut at its 3rd (torn to 46). Slot 0 then holds E7 04 2E 00 |
+    F4 8D | 01 79: the new value's first two bytes, a torn third, the first update's
+    CRC and sequence; and CRC-16/CCITT-FALSE(E7 04 2E 00 01 79) = 0x8DF4 =
+    CRC(10 01 00 00 01 00), so the slot passes and 3,015,911 loads, a value never
+    written. A 16-bit check misses 2^-16 of torn slots; a slot whose sequence bytes
+    are the torn ones can load a value below the committed one (for a replay floor:
+    a replay window). Strict: it fails the suite once the store no longer loads it."""
+    lib.h_ee_fill(0xFF)
+    lib.h_ee_power_on()
+    assert lib.h_ectr_load(CTR_AREA) == ECTR_BLANK
+    for target, cut, torn in ((272, 7, 121), (1255, 2, 46)):
+        lib.h_ee_set_cut(lib.h_ee_writes() + cut, torn)
+        assert lib.h_ectr_begin(target)
+        lib.h_ectr_run(1000)
+        lib.h_ee_power_on()
+        assert lib.h_ectr_load(CTR_AREA) in (ECTR_LOADED, ECTR_BLANK)
+        assert lib.h_ectr_committed() in (0, target)
+
+
 def test_keep_ahead_clamps_at_the_end_of_the_counter_space(lib):
     _store_with(lib, 0xFFFFFF00)
     assert lib.h_ectr_keep_ahead(0xFFFFFF80, 128, 256)

@@ -171,9 +171,13 @@ guest: apt-deps
 # slower in the guest). The host's --bench sim run first computes the plant's
 # frames and the oracle's verdicts that the guest reuses (build/blackbox/).
 LIVE_TIME_SCALE ?= 0.1
+# The guest's whole run (tests/live, then the HIL dry runs at time scale 0.1) took
+# 269 + 178 s + the HIL pass on this 2-core machine (2026-12-17) and ran into the
+# guest's default 600 s: GUEST_TIMEOUT gives it room (the CI limit is 90 min).
+GUEST_TIMEOUT ?= 1500
 test-live: deps firmware simbench guest
 	@$(PY) -m pytest -q -p no:cacheprovider tests/test_blackbox.py
-	@tools/guest/run-in-guest sh -c '$(PY) -m pytest -q tests/live; rc=$$?; \
+	@GUEST_TIMEOUT=$(GUEST_TIMEOUT) tools/guest/run-in-guest sh -c '$(PY) -m pytest -q tests/live; rc=$$?; \
 	  tools/hil-dry-run $(LIVE_TIME_SCALE) || exit 1; exit $$rc'
 
 # A virtual CAN interface for live inspection (candump vcan0); needs root and a

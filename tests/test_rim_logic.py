@@ -498,12 +498,50 @@ def _store_with(lib, value):
     assert lib.h_ectr_committed() == value
 
 
-@pytest.mark.parametrize("torn", [-1, 0x00, 0xFF, 0x5A, 0xA5])
-@pytest.mark.parametrize("cut", range(0, 9))
+#: eeprom_counter.h: the commit byte's mark; an update's byte writes into an erased
+#: slot (7 data bytes, then the mark) and into one that held a value (its mark
+#: cleared first)
+ECTR_COMMIT_MARK = 0x5A
+UPDATE_WRITES_BLANK_SLOT, UPDATE_WRITES_USED_SLOT = 8, 9
+
+
+def test_an_update_writes_its_slot_unmarked_and_the_mark_last(lib):
+    """The write order eeprom_counter.h states, byte by byte: the first two updates of a
+    blank store fill an erased slot each (8 writes); the third rewrites slot 0, whose
+    commit byte goes back to erased before any data byte changes, and gets the mark last."""
+    lib.h_ee_fill(0xFF)
+    lib.h_ee_power_on()
+    assert lib.h_ectr_load(CTR_AREA) == ECTR_BLANK
+    counts = []
+    for v in (100, 200, 300):
+        before = lib.h_ee_writes()
+        assert lib.h_ectr_begin(v)
+        lib.h_ectr_run(1000)
+        counts.append(lib.h_ee_writes() - before)
+    assert counts == [UPDATE_WRITES_BLANK_SLOT, UPDATE_WRITES_BLANK_SLOT, UPDATE_WRITES_USED_SLOT]
+    slot0 = ctypes.create_string_buffer(8)
+    lib.h_ee_read_raw(CTR_AREA, slot0, 8)
+    # value 300 LE | CRC-16/CCITT-FALSE over value and seq (3) | seq | mark
+    body = struct.pack("<I", 300) + bytes([3])
+    assert slot0.raw == body[:4] + struct.pack("<H", binascii.crc_hqx(body, 0xFFFF)) + bytes([3, ECTR_COMMIT_MARK])
+    # cut the fourth update (into slot 1) after its first write: only the mark is cleared
+    lib.h_ee_set_cut(lib.h_ee_writes() + 1, -1)
+    assert lib.h_ectr_begin(400)
+    lib.h_ectr_run(1000)
+    lib.h_ee_power_on()
+    slot1 = ctypes.create_string_buffer(8)
+    lib.h_ee_read_raw(CTR_AREA + 8, slot1, 8)
+    assert slot1.raw[7] == 0xFF and slot1.raw[:4] == struct.pack("<I", 200)
+    assert lib.h_ectr_load(CTR_AREA) == ECTR_LOADED and lib.h_ectr_committed() == 300
+
+
+@pytest.mark.parametrize("torn", [-1, 0x00, 0xFF, ECTR_COMMIT_MARK, 0xA5])
+@pytest.mark.parametrize("cut", range(0, 10))
 @pytest.mark.parametrize("generation", [1, 2, 3])
 def test_power_cut_at_every_byte_of_an_update(lib, cut, torn, generation):
     """Cut after `cut` byte writes of the update (byte `cut` torn to `torn`);
-    after power-on the store holds the old or the new value, never another."""
+    after power-on the store holds the old or the new value, never another, and the
+    new one once all the update's writes are done."""
     old = 1000
     _store_with(lib, old)
     for g in range(1, generation):          # age the slots so both are in use
@@ -520,8 +558,39 @@ def test_power_cut_at_every_byte_of_an_update(lib, cut, torn, generation):
     assert lib.h_ectr_load(CTR_AREA) == ECTR_LOADED
     got = lib.h_ectr_committed()
     assert got in (old, new), (cut, torn, got)
-    if cut >= 8:
+    writes = UPDATE_WRITES_BLANK_SLOT if generation == 1 else UPDATE_WRITES_USED_SLOT
+    if cut >= writes:
         assert got == new
+
+
+@pytest.mark.parametrize("prior", [0, 1, 2])
+def test_two_torn_updates_in_a_row_at_every_byte(lib, prior):
+    """Every pair of cut positions, with the torn bytes set to the values that could
+    fake a slot (erased, cleared, the commit mark, the two of the bug below): from a
+    blank store, one value or two, two cut updates in a row load only a value that
+    was written, never below the last complete update."""
+    for k1 in range(UPDATE_WRITES_USED_SLOT + 1):
+        for k2 in range(UPDATE_WRITES_USED_SLOT + 1):
+            for t1, t2 in ((0xFF, 0x00), (ECTR_COMMIT_MARK, ECTR_COMMIT_MARK), (121, 46), (0x00, ECTR_COMMIT_MARK)):
+                lib.h_ee_fill(0xFF)
+                lib.h_ee_power_on()
+                lib.h_ectr_load(CTR_AREA)
+                written, floor = {0}, 0
+                for v in range(1, prior + 1):
+                    assert lib.h_ectr_begin(v * 1000)
+                    lib.h_ectr_run(1000)
+                    written.add(v * 1000)
+                    floor = v * 1000
+                for target, cut, torn in ((272272, k1, t1), (1255125, k2, t2)):
+                    lib.h_ee_set_cut(lib.h_ee_writes() + cut, torn)
+                    assert lib.h_ectr_begin(target) or lib.h_ectr_committed() == 0
+                    lib.h_ectr_run(1000)
+                    lib.h_ee_power_on()
+                    written.add(target)
+                    assert lib.h_ectr_load(CTR_AREA) in (ECTR_LOADED, ECTR_BLANK), (k1, k2, t1, t2)
+                    got = lib.h_ectr_committed()
+                    assert got in written and got >= floor, (prior, k1, k2, t1, t2, got)
+                    floor = got
 
 
 @settings(max_examples=100, deadline=None)
@@ -546,17 +615,16 @@ def test_counter_never_goes_backwards_across_cuts(lib, updates):
         value = got
 
 
-@pytest.mark.xfail(strict=True, reason="a known bug (2026-12-17): a torn slot whose CRC-16 collides is loaded")
 def test_two_torn_updates_never_load_a_value_never_written(lib):
     """Found by the property test above (hypothesis, make test of 2026-12-17): from a
     blank store, an update of 272 cut at its 8th byte write (that byte torn to 121),
-    then one of 1255 cut at its 3rd (torn to 46). Slot 0 then holds E7 04 2E 00 |
-    F4 8D | 01 79: the new value's first two bytes, a torn third, the first update's
-    CRC and sequence; and CRC-16/CCITT-FALSE(E7 04 2E 00 01 79) = 0x8DF4 =
-    CRC(10 01 00 00 01 00), so the slot passes and 3,015,911 loads, a value never
-    written. A 16-bit check misses 2^-16 of torn slots; a slot whose sequence bytes
-    are the torn ones can load a value below the committed one (for a replay floor:
-    a replay window). Strict: it fails the suite once the store no longer loads it."""
+    then one of 1255 cut at its 3rd (torn to 46). With the old layout (value | CRC |
+    16-bit sequence, no commit byte) slot 0 then held E7 04 2E 00 | F4 8D | 01 79:
+    the new value's first two bytes, a torn third, the first update's CRC and
+    sequence; CRC-16/CCITT-FALSE(E7 04 2E 00 01 79) = 0x8DF4 = CRC(10 01 00 00 01 00),
+    so the slot passed and 3,015,911 loaded, a value never written (for a replay
+    floor: a replay window). The commit byte (eeprom_counter.h) is erased while any
+    byte of its slot is written, so no CRC collision can make a torn slot valid."""
     lib.h_ee_fill(0xFF)
     lib.h_ee_power_on()
     assert lib.h_ectr_load(CTR_AREA) == ECTR_BLANK

@@ -7,8 +7,14 @@
 #define OFF_VALUE       0u
 #define OFF_CRC         4u
 #define OFF_SEQ         6u
+#define OFF_COMMIT      7u      /* the last byte: index order is write order */
 #define VALUE_BYTES     4u
 #define BYTE_BITS       8u
+/* ectr_poll's steps: STEP_UNMARK clears the commit byte, then step
+ * STEP_FIRST_BYTE + i writes wbuf[i] (wbuf[OFF_COMMIT] = the mark, last). */
+#define STEP_UNMARK     0u
+#define STEP_FIRST_BYTE 1u
+#define STEP_DONE       (STEP_FIRST_BYTE + ECTR_SLOT_BYTES)
 
 static uint16_t slot_crc(const uint8_t s[ECTR_SLOT_BYTES])
 {
@@ -16,9 +22,7 @@ static uint16_t slot_crc(const uint8_t s[ECTR_SLOT_BYTES])
     for (uint8_t i = 0; i < VALUE_BYTES; i++) {
         crc = crc16_ccitt_false_update(crc, s[OFF_VALUE + i]);
     }
-    crc = crc16_ccitt_false_update(crc, s[OFF_SEQ]);
-    crc = crc16_ccitt_false_update(crc, s[OFF_SEQ + 1u]);
-    return crc;
+    return crc16_ccitt_false_update(crc, s[OFF_SEQ]);
 }
 
 static uint16_t get16(const uint8_t *p)
@@ -40,6 +44,7 @@ enum ectr_load ectr_load(struct ectr *c, uint16_t base)
     c->base = base;
     c->writing = false;
     c->writes = 0;
+    c->marked = 0;
     for (uint8_t k = 0; k < ECTR_SLOTS; k++) {
         for (uint8_t i = 0; i < ECTR_SLOT_BYTES; i++) {
             s[k][i] = ee_port_read((uint16_t)(base + k * ECTR_SLOT_BYTES + i));
@@ -47,7 +52,10 @@ enum ectr_load ectr_load(struct ectr *c, uint16_t base)
                 erased[k] = false;
             }
         }
-        ok[k] = slot_crc(s[k]) == get16(&s[k][OFF_CRC]);
+        if (s[k][OFF_COMMIT] != ECTR_ERASED_BYTE) {
+            c->marked |= (uint8_t)(1u << k);
+        }
+        ok[k] = s[k][OFF_COMMIT] == ECTR_COMMIT_MARK && slot_crc(s[k]) == get16(&s[k][OFF_CRC]);
     }
     if (!ok[0] && !ok[1]) {
         /* Both erased: factory state. One erased and one invalid: the very
@@ -62,14 +70,14 @@ enum ectr_load ectr_load(struct ectr *c, uint16_t base)
     }
     uint8_t n;
     if (ok[0] && ok[1]) {
-        int16_t d = (int16_t)(get16(&s[1][OFF_SEQ]) - get16(&s[0][OFF_SEQ]));
+        int8_t d = (int8_t)(uint8_t)(s[1][OFF_SEQ] - s[0][OFF_SEQ]);
         n = d > 0 ? 1u : 0u;
     } else {
         n = ok[1] ? 1u : 0u;
     }
     c->newest = n;
     c->committed = get32(&s[n][OFF_VALUE]);
-    c->seq = get16(&s[n][OFF_SEQ]);
+    c->seq = s[n][OFF_SEQ];
     c->valid = true;
     return ECTR_LOADED;
 }
@@ -83,17 +91,19 @@ bool ectr_begin(struct ectr *c, uint32_t value)
         value = ECTR_VALUE_MAX;
     }
     c->wvalue = value;
-    c->wseq = (uint16_t)(c->seq + 1u);
+    c->wseq = (uint8_t)(c->seq + 1u);
     c->wslot = (uint8_t)(c->newest ^ 1u);
     for (uint8_t i = 0; i < VALUE_BYTES; i++) {
         c->wbuf[OFF_VALUE + i] = (uint8_t)(value >> (BYTE_BITS * i));
     }
-    c->wbuf[OFF_SEQ] = (uint8_t)c->wseq;
-    c->wbuf[OFF_SEQ + 1u] = (uint8_t)(c->wseq >> BYTE_BITS);
+    c->wbuf[OFF_SEQ] = c->wseq;
     uint16_t crc = slot_crc(c->wbuf);
     c->wbuf[OFF_CRC] = (uint8_t)crc;
     c->wbuf[OFF_CRC + 1u] = (uint8_t)(crc >> BYTE_BITS);
-    c->widx = 0;
+    c->wbuf[OFF_COMMIT] = ECTR_COMMIT_MARK;
+    /* A slot whose commit byte is erased may hold anything below it (a cut
+     * update): it stays unmarked while its bytes are written. */
+    c->widx = (c->marked & (1u << c->wslot)) ? STEP_UNMARK : STEP_FIRST_BYTE;
     c->writing = true;
     return true;
 }
@@ -103,16 +113,23 @@ bool ectr_poll(struct ectr *c)
     if (!c->writing || ee_port_busy()) {
         return false;
     }
-    if (c->widx < ECTR_SLOT_BYTES) {
-        /* wbuf is laid out value|crc|seq, so index order is write order. */
-        uint8_t i = c->widx++;
-        ee_port_write((uint16_t)(c->base + c->wslot * ECTR_SLOT_BYTES + i), c->wbuf[i]);
+    uint16_t slot = (uint16_t)(c->base + c->wslot * ECTR_SLOT_BYTES);
+    if (c->widx == STEP_UNMARK) {
+        c->widx = STEP_FIRST_BYTE;
+        c->marked &= (uint8_t)~(1u << c->wslot);
+        ee_port_write((uint16_t)(slot + OFF_COMMIT), ECTR_ERASED_BYTE);
+        return false;
+    }
+    if (c->widx < STEP_DONE) {
+        uint8_t i = (uint8_t)(c->widx++ - STEP_FIRST_BYTE);
+        ee_port_write((uint16_t)(slot + i), c->wbuf[i]);
         return false;
     }
     /* The last byte's write has finished. */
     c->committed = c->wvalue;
     c->seq = c->wseq;
     c->newest = c->wslot;
+    c->marked |= (uint8_t)(1u << c->wslot);
     c->writing = false;
     c->writes++;
     return true;

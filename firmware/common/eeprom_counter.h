@@ -3,16 +3,21 @@
  * in EEPROM, written in the background.
  *
  * Two 8-byte slots, written alternately; each holds
- *     value (u32 LE) | crc (u16 LE) | seq (u16 LE)
- * with crc = CRC-16/CCITT-FALSE over value and seq. Load takes the valid
- * slot (CRC matches) with the newer seq (serial-number order). An update
- * writes the slot that does not hold the current value, in the order
- * value, crc, seq: until the last seq byte lands, that slot either fails
- * its CRC or still carries its old, older seq, so the current slot wins;
- * once the seq low byte lands the slot is complete whenever the seq high
- * byte does not change, and otherwise its CRC fails (a one-byte difference
- * is always caught by a CRC-16). A power cut at any byte therefore leaves
- * either the old or the new value, never a third one.
+ *     value (u32 LE) | crc (u16 LE) | seq (u8) | commit (u8)
+ * with crc = CRC-16/CCITT-FALSE over value and seq. A slot is valid when
+ * its commit byte is ECTR_COMMIT_MARK and its CRC matches; load takes the
+ * valid slot with the newer seq (serial-number order, mod 256).
+ *
+ * An update writes the slot that does not hold the current value: first
+ * its commit byte back to erased (if it is not already), then value, crc
+ * and seq, then the commit byte last. The commit byte is therefore never
+ * the mark while a data byte of its slot is being written, and a power
+ * cut at any byte (the byte it hits torn to any value) leaves the old
+ * value or the new one, never a third: not even by a CRC collision, which
+ * is what a CRC alone left open (two torn updates in a row once formed a
+ * slot that passed its CRC-16; tests/test_rim_logic.py). The CRC still
+ * catches bit rot. The first two updates of a blank store take 8 byte
+ * writes, every later one 9.
  *
  * The value is a ceiling: everything below it may have been used (sender)
  * or accepted (receiver). Callers keep it ahead of the live counter with
@@ -31,6 +36,7 @@
 #define ECTR_SLOTS              2u
 #define ECTR_AREA_BYTES         (ECTR_SLOT_BYTES * ECTR_SLOTS)
 #define ECTR_ERASED_BYTE        0xFFu
+#define ECTR_COMMIT_MARK        0x5Au   /* neither erased (0xFF) nor cleared (0x00) */
 #define ECTR_VALUE_MAX          0xFFFFFFFEul    /* 0xFFFFFFFF = exhausted */
 
 /* Port to the EEPROM: non-blocking byte write started only when !busy. */
@@ -48,15 +54,16 @@ enum ectr_load {
 struct ectr {
     uint16_t base;
     uint32_t committed;     /* value of the newest complete slot */
-    uint16_t seq;
+    uint8_t seq;
     uint8_t newest;         /* slot holding 'committed' */
     bool valid;             /* false after ECTR_CORRUPT */
     bool writing;
-    uint8_t widx;           /* next byte of wbuf to write */
+    uint8_t marked;         /* bit k: slot k's commit byte is not erased */
+    uint8_t widx;           /* next write step (ectr_poll) */
     uint8_t wslot;
     uint8_t wbuf[ECTR_SLOT_BYTES];
     uint32_t wvalue;
-    uint16_t wseq;
+    uint8_t wseq;
     uint16_t writes;        /* completed updates since boot */
 };
 

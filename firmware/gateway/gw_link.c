@@ -30,6 +30,11 @@ static struct trigger_link link;
 
 static uint8_t legacy_seq;
 static uint32_t legacy_frames;
+/* The once-a-second line's decimal conversions take ~0.27 ms on the
+ * AT90CAN128: in the tick before can_app_tick() they delayed that second's
+ * cyclic frames (GW_RejectCounters 100.52 ms after the one before,
+ * test_gateway_can's 0.5 ms jitter bound), so the line waits for them. */
+static bool report_due;
 static uint32_t legacy_bad;
 static uint8_t fails_in_row;
 static uint32_t next_check_ms;
@@ -110,12 +115,21 @@ static void link_check(void)
         }
     }
     if (legacy_frames % LINK_REPORT_EVERY == 0u) {
-        uart_puts("spi frames=");
-        uart_put_u32(legacy_frames);
-        uart_puts(" bad=");
-        uart_put_u32(legacy_bad);
-        uart_putc('\n');
+        report_due = true;          /* printed after the tick's CAN frames */
     }
+}
+
+void gw_link_report_poll(void)
+{
+    if (!report_due) {
+        return;
+    }
+    report_due = false;
+    uart_puts("spi frames=");
+    uart_put_u32(legacy_frames);
+    uart_puts(" bad=");
+    uart_put_u32(legacy_bad);
+    uart_putc('\n');
 }
 
 bool gw_link_delivering(void)

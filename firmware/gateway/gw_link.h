@@ -79,6 +79,9 @@ void gw_link_prepare(uint8_t event);
 
 /* Every tick: link check, delivery polling. */
 void gw_link_tick(uint32_t now_ms);
+/* The "spi frames=" line gw_link_tick() made due, once a second: call after
+ * the tick's CAN frames are queued. */
+void gw_link_report_poll(void);
 
 bool gw_link_up(void);
 

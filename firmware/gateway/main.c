@@ -375,6 +375,7 @@ int main(void)
             decision_tick(now);
             /* Last, so the heartbeat and SPI timing stay as they were. */
             can_app_tick(now);
+            gw_link_report_poll();
         }
     }
 }

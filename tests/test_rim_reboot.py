@@ -118,6 +118,10 @@ def test_a_rim_that_rebooted_around_the_trigger_opens(lag_cyc, cut_at_ms):
     else:
         assert fl is not None and fl - max(r["back_ms"], 0) <= BOOT_TO_VALVE_MAX_MS, r
     assert r["level_end"]["rim_fl"] != 0, r
+    # every frame on air here is genuine: none may read as malformed (RV_BAD_FORMAT = 4,
+    # docs/radio_protocol.md 5). A status frame loaded for TX over a trigger copy not yet
+    # read (the frame buffer is shared, datasheet 9.3.1.2) read as one at the cut at T-3.
+    assert not [l for l in r["lines"] if l.startswith("reject v=4 ")], r["lines"]
 
 
 def test_a_rim_off_for_50_ms_across_the_trigger_opens(lag_cyc):

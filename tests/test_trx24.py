@@ -510,3 +510,48 @@ def test_the_harness_names_the_firmwares_data_rate():
     rate_name = re.search(r"#define TRX_PSDU_RATE\s+(\w+)", trx_h).group(1)
     value = re.search(rf"#define {rate_name}\s+0x([0-9A-Fa-f]+)u", trx_h).group(1)
     assert int(value, 16) == CHAIN_PSDU_RATE
+
+
+def test_pll_on_during_busy_rx_aack_waits_for_the_frame_and_its_ack(bench):
+    """ATmega128RFA1 datasheet 9.4.2.2 (State Control): RX_AACK is left by PLL_ON, and
+    "if the radio transceiver is within a frame receive or acknowledgment procedure
+    (BUSY_RX_AACK) the state change is executed after finishing"; only FORCE_PLL_ON /
+    FORCE_TRX_OFF cancel it. A PLL_ON stored (PD4's toggle) while a frame to this radio
+    is on air: the frame is received (RX_END, the PSDU in the buffer), its ACK goes out
+    12 symbols after it, and then the radio is in PLL_ON."""
+    tx, rx = Poke(bench, "transmitter"), Poke(bench, "rim_fl")
+    setup_aack(rx, 0x0042)
+    setup_aret(tx)
+    psdu = frame(0x33, dst=0x0042, ack=True, payload=bytes(range(100)))   # 3.7 ms on air
+    load_tx(tx, psdu)
+    tx.cmd("t")
+    rx.w(TRX_STATE, CMD_PLL_ON)
+    bench.run(0.01)
+    data = [f for f in bench.air_frames() if f.fields["src"] == "transmitter"][0]
+    t_store = rx.edges("D4")[-1]
+    assert int(data.fields["t0"]) + 192 * US < t_store < data.t_cyc      # after the PHR, before the end
+    ack = bench.air_frames()[1]
+    assert ack.fields["src"] == "rim_fl" and int(ack.fields["t0"]) - data.t_cyc == 12 * SYMBOL
+    assert [i for i in rx.irq_lines() if i["bit"] == RX_END]
+    assert rx.r(TST_RX_LENGTH) == len(psdu) and rx.m(TRXFBST, 32) == psdu[:32]
+    assert tx_end_trac(tx) == TRAC["SUCCESS"]
+    assert rx.state() == PLL_ON
+
+
+def test_force_pll_on_cancels_a_busy_rx_aack_frame(bench):
+    """The same frame, FORCE_PLL_ON (TRX_CMD 0x04) instead: the reception is cancelled,
+    no RX_END, no ACK (the sender's single attempt ends NO_ACK), PLL_ON."""
+    tx, rx = Poke(bench, "transmitter"), Poke(bench, "rim_fl")
+    setup_aack(rx, 0x0042)
+    setup_aret(tx, xah=0x0E)                              # one attempt: no frame retries, no CSMA
+    psdu = frame(0x34, dst=0x0042, ack=True, payload=bytes(range(100)))
+    load_tx(tx, psdu)
+    tx.cmd("t")
+    rx.w(TRX_STATE, 0x04)                                 # FORCE_PLL_ON
+    bench.run(0.01)
+    data = [f for f in bench.air_frames() if f.fields["src"] == "transmitter"][-1]
+    assert int(data.fields["t0"]) + 192 * US < rx.edges("D4")[-1] < data.t_cyc
+    assert not [f for f in bench.air_frames() if f.fields["src"] == "rim_fl"]
+    assert not [i for i in rx.irq_lines() if i["bit"] == RX_END]
+    assert tx_end_trac(tx) == TRAC["NO_ACK"]
+    assert rx.state() == PLL_ON

@@ -22,6 +22,15 @@
 #define TRX_FB                  (&TRXFBST)
 
 static volatile bool rx_pending;
+/* A received frame not yet taken when a transmission is loaded: the frame
+ * buffer is shared by RX and TX (datasheet 9.3.1.2, Frame Buffer), so the
+ * frame is moved here first (a rebooting rim's boot announcement once went
+ * into the buffer over a trigger copy received while its banner was printed,
+ * and the rim then read its own status frame as that copy: reject v=4). */
+static uint8_t held_psdu[TRX_MAX_PSDU];
+static uint8_t held_len;
+static bool held_crc_ok;
+static volatile bool rx_held;
 static volatile bool tx_pending;
 static volatile bool tx_done;
 static volatile uint8_t tx_trac;
@@ -85,6 +94,7 @@ bool trx_init(const struct trx_cfg *cfg)
     IRQ_MASK = _BV(RX_START_EN) | _BV(AMI_EN) | _BV(RX_END_EN) | _BV(TX_END_EN);
     frame_open = false;
     rx_pending = false;
+    rx_held = false;
     tx_pending = false;
     tx_done = false;
     if (!trx_goto(CMD_PLL_ON, PLL_ON)) {
@@ -95,7 +105,16 @@ bool trx_init(const struct trx_cfg *cfg)
 
 bool trx_rx_aack_on(void)
 {
-    if (trx_state() != PLL_ON && !trx_goto(CMD_PLL_ON, PLL_ON)) {
+    uint8_t st = trx_state();
+    if (st == RX_AACK_ON || st == BUSY_RX_AACK_STATE) {
+        /* There already, or receiving in it: a PLL_ON now would hold the
+         * caller until the frame and its ACK are over (datasheet 9.4.2.2)
+         * and leave the radio in PLL_ON, deaf (the transmitter's 1 ms tick
+         * re-armed RX_AACK during a rebooted rim's announcement and lost
+         * it: test_rim_reboot, the cut at T-1 ms). */
+        return true;
+    }
+    if (st != PLL_ON && !trx_goto(CMD_PLL_ON, PLL_ON)) {
         return false;
     }
     return trx_goto(CMD_RX_AACK_ON, RX_AACK_ON);
@@ -107,7 +126,11 @@ bool trx_tx_aret_on(uint8_t frame_retries, uint8_t csma_retries)
     for (uint16_t i = 0; st == BUSY_RX_AACK_STATE && !frame_open && i < TRX_STATE_POLLS_MAX; i++) {
         st = trx_state();       /* the automatic ACK is on its way (<= 0.55 ms) */
     }
-    if (st != PLL_ON && !trx_goto(CMD_PLL_ON, PLL_ON)) {
+    /* A frame coming in (its RX_START seen, no RX_END yet): ours goes first.
+     * PLL_ON would wait for that frame and its ACK (datasheet 9.4.2.2, State
+     * Control); FORCE_PLL_ON cancels the reception. */
+    uint8_t to_pll = (st == BUSY_RX_AACK_STATE && frame_open) ? CMD_FORCE_PLL_ON : CMD_PLL_ON;
+    if (st != PLL_ON && !trx_goto(to_pll, PLL_ON)) {
         return false;
     }
     XAH_CTRL_0 = (uint8_t)((frame_retries << MAX_FRAME_RETRIES_SHIFT)
@@ -115,9 +138,31 @@ bool trx_tx_aret_on(uint8_t frame_retries, uint8_t csma_retries)
     return trx_goto(CMD_TX_ARET_ON, TX_ARET_ON);
 }
 
+static void rx_copy(uint8_t *psdu, uint8_t *len, bool *crc_ok)
+{
+    uint8_t n = TST_RX_LENGTH;
+    if (n > TRX_MAX_PSDU) {
+        n = TRX_MAX_PSDU;
+    }
+    *crc_ok = (PHY_RSSI & _BV(RX_CRC_VALID)) != 0;
+    /* the frame buffer is plain memory to the CPU ("single cycle read/write",
+     * ATmega128RFA1 datasheet 9.3.1.2): memcpy, not a volatile loop (the
+     * rim's first step after RX_END, issue 16) */
+    memcpy(psdu, (const void *)TRX_FB, n);
+    *len = n;
+}
+
 void trx_tx_start(const uint8_t *psdu, uint8_t len)
 {
     volatile uint8_t *fb = TRX_FB;
+    uint8_t sreg = SREG;
+    cli();
+    if (rx_pending && !rx_held) {
+        rx_copy(held_psdu, &held_len, &held_crc_ok);
+        rx_pending = false;
+        rx_held = true;
+    }
+    SREG = sreg;
     fb[0] = len;                            /* PHR */
     for (uint8_t i = 0; i < len; i++) {
         fb[1u + i] = psdu[i];
@@ -139,19 +184,17 @@ bool trx_tx_done(uint8_t *trac)
 
 bool trx_take_rx(uint8_t *psdu, uint8_t *len, bool *crc_ok)
 {
+    if (rx_held) {              /* the older frame: moved out by a TX load */
+        memcpy(psdu, held_psdu, held_len);
+        *len = held_len;
+        *crc_ok = held_crc_ok;
+        rx_held = false;
+        return true;
+    }
     if (!rx_pending) {
         return false;
     }
-    uint8_t n = TST_RX_LENGTH;
-    if (n > TRX_MAX_PSDU) {
-        n = TRX_MAX_PSDU;
-    }
-    *crc_ok = (PHY_RSSI & _BV(RX_CRC_VALID)) != 0;
-    /* the frame buffer is plain memory to the CPU ("single cycle read/write",
-     * ATmega128RFA1 datasheet 9.3.1.2): memcpy, not a volatile loop (the
-     * rim's first step after RX_END, issue 16) */
-    memcpy(psdu, (const void *)TRX_FB, n);
-    *len = n;
+    rx_copy(psdu, len, crc_ok);
     rx_pending = false;
     return true;
 }

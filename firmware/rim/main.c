@@ -63,6 +63,20 @@
  * after BOOT_ANNOUNCE_RETRY_MS when it got no ACK. */
 #define BOOT_ANNOUNCE_TRIES     5u
 #define BOOT_ANNOUNCE_RETRY_MS  10u
+/* ... and after BOOT_ANNOUNCE_BUSY_RETRY_MS when CSMA-CA found the channel
+ * busy (TRAC CHANNEL_ACCESS_FAILURE, datasheet 9.4.2.5): someone is on air,
+ * most likely the transmitter's burst (8 copies, ~6.5 ms when not sealed
+ * ahead), whose trigger this rim cannot take before the transmitter has its
+ * floor; the next slot's worth later the air is free again (test_rim_reboot,
+ * the cut at T-3 ms: with the 10 ms retry FL opened 28.7 ms after its boot). */
+#define BOOT_ANNOUNCE_BUSY_RETRY_MS 2u
+/* A notice's CSMA-CA gives up after one busy CCA more (macMaxCSMABackoffs
+ * 1: <= 2.24 + 4.8 ms of backoff): with 4, each busy CCA raising BE up to 5,
+ * an announcement that began during a burst kept FL in BUSY_TX_ARET, deaf,
+ * for 16.5 ms (test_rim_reboot, the cut at T-3 ms); the notice's own retry
+ * (BOOT_ANNOUNCE_BUSY_RETRY_MS) listens in between. */
+#define NOTICE_CSMA_RETRIES     1u
+#define TRAC_CHANNEL_ACCESS_FAILURE_CODE 3u
 /* The four rims' announcements after a common power-up, one slot each: the
  * status frame (0.56 ms) + its ACK (0.35 ms) + a CSMA-CA backoff (<= 2.24 ms)
  * do not fit the 2 ms confirmation slot (test_boot: with 2 ms FL and FR
@@ -174,8 +188,8 @@ static uint32_t own_ceiling(void)
 /* A poll reply goes out at once, without CSMA-CA and without ACK: the
  * transmitter has left the air to this rim and the next poll is the retry.
  * A confirmation uses CSMA-CA, the ACK and the retries. A notice (boot
- * announcement, stale trigger) uses CSMA-CA and asks for the ACK but makes a
- * single attempt: it is repeated at its own pace, and a rim that transmits
+ * announcement, stale trigger) uses a short CSMA-CA (NOTICE_CSMA_RETRIES) and
+ * asks for the ACK but makes a single attempt: it is repeated at its own pace, and a rim that transmits
  * cannot hear a trigger (with an unreachable transmitter, 4 attempts of
  * ~2.5 ms each kept the rim deaf half of the time). */
 enum status_how { STATUS_POLL_REPLY, STATUS_CONFIRM, STATUS_NOTICE };
@@ -207,8 +221,8 @@ static bool send_status(uint8_t reason, uint8_t how)
                          .sec_level = RADIO_SEC_LEVEL, .frame_counter = own_next };
     uint8_t n = radio_seal(psdu, &h, payload, radio_status_encode(payload, &s), self_ext);
     bool on = poll_reply ? trx_tx_aret_on(TRX_RETRIES_NONE, TRX_CSMA_OFF)
-            : trx_tx_aret_on(how == STATUS_CONFIRM ? TRX_FRAME_RETRIES : TRX_RETRIES_NONE,
-                             TRX_CSMA_RETRIES);
+            : how == STATUS_CONFIRM ? trx_tx_aret_on(TRX_FRAME_RETRIES, TRX_CSMA_RETRIES)
+            : trx_tx_aret_on(TRX_RETRIES_NONE, NOTICE_CSMA_RETRIES);
     if (n == 0u || !on) {
         (void)trx_rx_aack_on();
         return false;
@@ -514,7 +528,9 @@ int main(void)
                 if (announce_tx) {
                     announce_tx = false;
                     if (trac != TRAC_SUCCESS_CODE) {
-                        announce_at_ms = tick_now_ms() + BOOT_ANNOUNCE_RETRY_MS;
+                        announce_at_ms = tick_now_ms()
+                                       + (trac == TRAC_CHANNEL_ACCESS_FAILURE_CODE
+                                          ? BOOT_ANNOUNCE_BUSY_RETRY_MS : BOOT_ANNOUNCE_RETRY_MS);
                     }
                 }
                 if (acked_status_tx && trac == TRAC_SUCCESS_CODE) {

@@ -14,7 +14,8 @@
  *    RX_ON / RX_AACK_ON / TX_ARET_ON 110 us (PLL_LOCK IRQ), between the on states
  *    and back to TRX_OFF 1 us; TRX_STATUS reads STATE_TRANSITION_IN_PROGRESS
  *    (0x1F) meanwhile. FORCE_TRX_OFF and FORCE_PLL_ON abort any transaction;
- *    other commands given in a BUSY state are carried out when it ends; a
+ *    other commands given in a BUSY state are carried out when it ends (in
+ *    BUSY_RX_AACK after the frame and its ACK: 9.4.2.2, State Control); a
  *    command during a transition is carried out after it. TRXPR.SLPTR: rising
  *    edge in TRX_OFF -> SLEEP, falling edge in SLEEP -> wake up; rising edge in
  *    PLL_ON / TX_ARET_ON (like TX_START) starts a transmission.
@@ -95,6 +96,9 @@
  *  - A rising SLPTR during a state transition (STATE_TRANSITION_IN_PROGRESS) is
  *    dropped: the datasheet says not to start a state change then (42073A,
  *    TRX_STATE) and does not say what happens.
+ *  - PLL_ON in basic mode's BUSY_RX aborts the reception (RX_END never
+ *    comes): the datasheet says nothing of a command there (9.4.1.2.4); it
+ *    states the delay only for BUSY_RX_AACK, where it is modelled.
  *  - LQI is 255 for an intact frame and 64 for a damaged one; no correlator.
  *  - PLL_UNLOCK never occurs; channel changes take effect at once.
  *  - Slotted operation, antenna diversity, RX_SAFE_MODE, TX_ARET data pending
@@ -851,8 +855,14 @@ static void command(trx24_t *t, uint8_t cmd, uint64_t now)
 		transition(t, ST_PLL_ON, T_ON_TO_ON, now);
 		return;
 	}
-	if (s == ST_TRANSITION || s == ST_BUSY_TX || s == ST_BUSY_TX_ARET ||
-			((s == ST_BUSY_RX || s == ST_BUSY_RX_AACK) && cmd != CMD_PLL_ON)) {
+	/* BUSY_RX_AACK: "If the radio transceiver is within a frame receive or
+	 * acknowledgment procedure (BUSY_RX_AACK) the state change is executed
+	 * after finishing" (datasheet 9.4.2.2, State Control; only FORCE_TRX_OFF
+	 * and FORCE_PLL_ON cancel the transaction): the frame, its RX_END and its
+	 * ACK complete first. Basic BUSY_RX: PLL_ON aborts the reception (the
+	 * datasheet names no delay there; see below). */
+	if (s == ST_TRANSITION || s == ST_BUSY_TX || s == ST_BUSY_TX_ARET || s == ST_BUSY_RX_AACK ||
+			(s == ST_BUSY_RX && cmd != CMD_PLL_ON)) {
 		if (cmd != CMD_TX_START)
 			t->pending_cmd = cmd;
 		return;
@@ -867,8 +877,8 @@ static void command(trx24_t *t, uint8_t cmd, uint64_t now)
 	uint8_t target = cmd_target(cmd);
 	if (!target || target == s)
 		return;
-	if (s == ST_BUSY_RX || s == ST_BUSY_RX_AACK) {
-		/* PLL_ON aborts a reception */
+	if (s == ST_BUSY_RX) {
+		/* PLL_ON aborts a basic-mode reception */
 		abort_rx(t);
 		transition(t, ST_PLL_ON, T_ON_TO_ON, now);
 		return;

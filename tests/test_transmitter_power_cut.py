@@ -40,7 +40,7 @@ from tests.test_gateway_decision import ACK, CYCLE_S, Drive, approach, band_star
 
 BOOT_S = 0.1                    # the chain is up (the gateway arms, the rims listen)
 LEAD_FRAMES = 3                 # frames before the band: the E2E receivers are synchronised
-BURST_COPIES = 6                # firmware/common/radio_proto.h RADIO_BURST_COPIES
+BURST_COPIES = 8                # firmware/common/radio_proto.h RADIO_BURST_COPIES
 FRAMES = 8                      # the trigger comes with the 5th (the band's 2nd inevitable frame)
 SETTLE_S = 0.06
 AFTER_BOOT_MAX_MS = 2.0 + 0.15 + 0.8 + 1.088 + 0.35

@@ -61,19 +61,24 @@
 
 /* The burst (docs/radio_protocol.md 3): RADIO_BURST_COPIES broadcast copies
  * back to back. A rim misses one copy with the link's loss p, all of them
- * with p^6: 10^-6 at 10 % loss (4 x 10^-6 per trigger of four rims), 7 x
- * 10^-4 at 30 %. The copy period is an upper bound of the real one: the
+ * with p^8: 10^-8 at 10 % loss (4 x 10^-8 per trigger of four rims), 6.6 x
+ * 10^-5 at 30 %. The copy period is an upper bound of the real one: the
  * frame on air (6 octets of SHR and PHR at 250 kb/s, 32 us each; the PSDU at
  * the 1000 kb/s High Data Rate Mode, 8 us each: ATmega128RFA1 datasheet,
  * "High Data Rate Modes") plus the transmitter's TX_END -> next SLPTR
  * with the copies sealed ahead by the PREPARE (measured on the bench, 8
  * runs of test_latency: 56-60 us, 117 us after copy 1 while the TRIGGER's
  * bookkeeping finishes, 141 us when a 1 ms tick's work falls in between).
- * A burst not sealed ahead (no PREPARE) seals each copy while the one
- * before is on air and is slower (0.73-1.0 ms a copy): its rims' slots
- * come early by up to 5 x 0.45 ms, which CSMA-CA absorbs. The rims place
- * their confirmation slots after the burst's end by it. */
-#define RADIO_BURST_COPIES          6u
+ * The PREPARE seals the first RADIO_BURST_SEALED_AHEAD copies (more would
+ * delay a PREPARE that comes one sensor frame before its TRIGGER: 8 seals of
+ * ~0.6 ms put the first copy 0.5 ms later); each later copy is sealed while
+ * the one before is on air (0.42 ms of the seal's ~0.6 ms), so copies 7 and
+ * 8 come ~0.19 ms later than the period says, as do all copies of a burst
+ * not sealed ahead (no PREPARE: 0.73-1.0 ms a copy): its rims' slots come
+ * early by up to that, which CSMA-CA absorbs. The rims place their
+ * confirmation slots after the burst's end by it. */
+#define RADIO_BURST_COPIES          8u
+#define RADIO_BURST_SEALED_AHEAD    6u
 #define RADIO_TRIGGER_PSDU_BYTES    28u     /* 14 header, 4 payload, 8 MIC, 2 FCS */
 #define RADIO_PHY_HEADER_BYTES      6u      /* 4 preamble, 1 SFD, 1 PHR */
 #define RADIO_PHY_HEADER_OCTET_US   32u     /* 250 kb/s */

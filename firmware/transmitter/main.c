@@ -65,6 +65,7 @@
 
 /* Delivery (see the header comment and docs/radio_protocol.md). */
 #define TX_BURST_COPIES         RADIO_BURST_COPIES
+#define TX_BURST_SEALED_AHEAD   RADIO_BURST_SEALED_AHEAD
 /* A wheel's confirmation slot (radio_proto.h) is over this long after its
  * nominal end as the transmitter counts it from the last copy's TX_END: the
  * rim's rounding of the copies' rest up to the ms (1 ms), the copy period's
@@ -319,8 +320,8 @@ static uint8_t copy_ctr_mask(uint8_t mask, uint8_t copy_index)
 }
 
 /* Seal the first `copies` frames of the burst now, so that the TRIGGER only
- * loads them (PREPARE: all of them; a TRIGGER waiting for a poll's reply:
- * the first, the others are sealed while it is on air). */
+ * loads them (PREPARE: TX_BURST_SEALED_AHEAD; a TRIGGER waiting for a poll's
+ * reply: the first); the others are sealed while the one before is on air. */
 static void prepare(uint8_t event, uint8_t mask, uint8_t copies)
 {
     uint32_t now = tick_now_ms();
@@ -922,7 +923,7 @@ static void spi_frame_handle(const struct spi_slave_frame *f)
         }
         if (cmd == TL_CMD_PREPARE && plen == TL_TRIGGER_PAYLOAD) {
             if (dlv.state != TL_DLV_BURST) {    /* a burst on air uses the sealed copies */
-                prepare(f->data[TL_PAYLOAD_OFFSET], f->data[TL_PAYLOAD_OFFSET + 1u], TX_BURST_COPIES);
+                prepare(f->data[TL_PAYLOAD_OFFSET], f->data[TL_PAYLOAD_OFFSET + 1u], TX_BURST_SEALED_AHEAD);
             }
             uart_puts("prepare event=");
             uart_put_u32(f->data[TL_PAYLOAD_OFFSET]);

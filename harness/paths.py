@@ -9,7 +9,7 @@ import os
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-BUILD = Path(os.environ.get("TRIGGER_CHAIN_BUILD", ROOT / "build"))
+BUILD = Path(os.environ.get("TRIGGER_CHAIN_BUILD") or ROOT / "build")    # set but empty: the default
 FIRMWARE = BUILD / "firmware"
 BENCH_BINARY = BUILD / "simbench" / "simbench"
 #: where `make flash-sim` keeps its bench's socket, log and state file

@@ -33,9 +33,12 @@ derived independently:
   slowest wheel is on copy 3 or later in 1 - (1 - 0.1^2)^4 = 3.9 % of the
   triggers and beyond copy 3 in 0.4 %, so its p99 is copy 3's time: copy 3's
   end plus the rim's RX_END-to-PB5 bound within 3.5 ms of the deciding frame;
-  a rim misses all 6 copies in 0.1^6 = 10^-6 (4 x 10^-6 per trigger, 0.4 % in
-  1000 runs), so the maximum is copy 6's time: its end plus the RX_END-to-PB5
-  bound within 6 ms;
+  a rim misses all 8 copies in 0.1^8 = 10^-8 (4 x 10^-8 per trigger, 4 x 10^-5
+  in 1000 runs; with 6 copies 0.4 %, and the benchmark's 1000 runs at 4e9b0fb had
+  one), so the maximum is copy 8's time: its end plus the RX_END-to-PB5 bound
+  within 6 ms. The PREPARE seals 6 copies and the transmitter's next two ticks the
+  other two, so all 8 are sealed ahead when the TRIGGER comes a sensor period
+  later and all follow at the sealed-ahead period;
 * the copies' times from the frame and the clock: copy k starts no earlier
   than k x 0.416 ms (the air time) and no later than k x RADIO_BURST_COPY_PERIOD_US
   (0.416 ms + the 0.15 ms turnaround bound) after copy 0, the figure the rims
@@ -61,7 +64,7 @@ PHASE_STEP = 7                  # x 13.7 mm: the deciding frame meets the load a
 SPI_START, SPI_PREPARE, SPI_TRIGGER = 0x7E, 0x50, 0x54
 REPLY_AFTER_POLL_MAX_S = 0.003
 LOSS10_P99_TARGET_MS, LOSS10_MAX_TARGET_MS = 3.5, 6.0
-COPIES, COPY_TURNAROUND_MAX_MS = 6, 0.15     # firmware/common/radio_proto.h RADIO_BURST_*
+COPIES, COPY_TURNAROUND_MAX_MS = 8, 0.15     # firmware/common/radio_proto.h RADIO_BURST_*
 AIR_MS = (PHY_OVERHEAD * OCTET_US + TRIGGER_PSDU * PSDU_OCTET_US) / 1000
 COPY_PERIOD_MAX_MS = AIR_MS + COPY_TURNAROUND_MAX_MS
 LOSS10_RUNS = (2, 5, 8)         # of the benchmark's sample; see test_the_10_percent_loss_sample
@@ -166,7 +169,7 @@ def test_the_copies_times_follow_the_frame_and_the_clock(runs):
             assert (int(b.fields["t0"]) - a.t_cyc) * ms <= COPY_TURNAROUND_MAX_MS
 
 
-def test_copy_3_within_the_10_percent_loss_p99_target_and_copy_6_within_its_max(runs):
+def test_copy_3_within_the_10_percent_loss_p99_target_and_copy_8_within_its_max(runs):
     ms = 1000 / F_CPU_HZ
     for s, events in runs:
         t_deciding, copies = burst(events)

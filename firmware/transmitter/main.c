@@ -375,6 +375,30 @@ static void seal_next_copy(uint8_t mask)
                                copy_ctr_mask(mask, i));
 }
 
+/* The copies a PREPARE left unsealed (TX_BURST_SEALED_AHEAD of TX_BURST_COPIES),
+ * one a tick while the TRIGGER is awaited: a seal holds the main loop ~0.6 ms,
+ * one a tick leaves the SPI slave served in between, and the TRIGGER (a sensor
+ * period after the PREPARE, ~8.8 ms in test_latency's sample) finds all eight
+ * ready: copies 7 and 8 then follow at the sealed-ahead period (0.47 ms)
+ * instead of one seal each after copy 6 (0.72 and 0.96 ms). A TRIGGER before
+ * that seals the rest during the burst (seal_next_copy). */
+static void prep_seal_tick(void)
+{
+    if (!prep_valid || dlv.state == TL_DLV_BURST) {
+        return;
+    }
+    for (uint8_t i = 0; i < TX_BURST_COPIES; i++) {
+        if (prep_len[i] == 0u) {
+            prep_len[i] = seal_trigger(prep_psdu[i], F154_BROADCAST_ADDR, false, prep_event, prep_mask, i,
+                                       copy_ctr_mask(prep_mask, i));
+            if (prep_len[i] == 0u) {
+                prep_valid = false;     /* no seal (counter store): the TRIGGER seals its own */
+            }
+            return;
+        }
+    }
+}
+
 /* Seal (or take the prepared copy) and start one trigger frame. */
 static bool send_trigger(uint16_t dst, bool unicast)
 {
@@ -1098,6 +1122,7 @@ int main(void)
             jam_tick(now);
             dlv_tick(now);
             poll_tick(now);
+            prep_seal_tick();
             /* Not while a prepared burst waits for its TRIGGER: nothing new
              * to relay (no polls), and the ~0.1 ms it takes would delay it. */
             if (tick_reached(now, next_rims_ms) && !prep_valid) {

@@ -418,11 +418,14 @@ static bool send_trigger(uint16_t dst, bool unicast)
     if (n == 0u) {
         return false;
     }
-    /* A rim's first unicast without the hardware's retries: a rim that is
-     * booting cannot ACK, and three retries with their CSMA-CA backoffs keep
-     * our radio deaf for ~12 ms, to its boot announcement too (test_rim_reboot,
-     * the cut at T-1 ms); the round robin repeats it after unicast_wait_ms. */
-    uint8_t retries = unicast && unicast_tries[dst - RADIO_RIM_SHORT_BASE] > 1u
+    /* The hardware's retries only for a rim that told its floor since the
+     * trigger (it listens): one not heard may be booting and cannot ACK, and
+     * three retries with their CSMA-CA backoffs keep our radio deaf for up to
+     * ~12 ms, to its boot announcement too (test_rim_reboot: the cut at T-1 ms;
+     * the 50 ms cut, whose announcement met the retries of the second unicast:
+     * FL 19 ms after its power returned); the round robin repeats it after
+     * unicast_wait_ms. */
+    uint8_t retries = unicast && (dlv_due_now & (uint8_t)(1u << (dst - RADIO_RIM_SHORT_BASE)))
                     ? TRX_FRAME_RETRIES : TRX_RETRIES_NONE;
     if (!(unicast ? trx_tx_aret_on(retries, TRX_CSMA_RETRIES)
                   : trx_tx_aret_on(TRX_RETRIES_NONE, TRX_CSMA_OFF))) {

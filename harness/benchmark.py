@@ -258,8 +258,8 @@ PSDU_OCTET_US = 8 * 1000 / PSDU_RATE_KBPS
 SPI_CLOCK_HZ = 4_000_000
 SPI_TRIGGER_FRAME_BYTES = 8          # START, LEN, CMD, SEQ, event, mask, CRC-16 (docs/radio_protocol.md 1)
 AES_BLOCK_US = 24.0
-#: a wheel later than this after the deciding frame missed every burst copy (the six copies
-#: end by 3.5 ms; the unicast phase begins when the four confirmation slots are over, 13 ms
+#: a wheel later than this after the deciding frame missed every burst copy (the eight copies
+#: end by 4.5 ms; the unicast phase begins when the four confirmation slots are over, 13 ms
 #: after the burst, docs/radio_protocol.md 3)
 UNICAST_PHASE_MIN_MS = 10.0
 AES_BLOCK_BYTES = 16

@@ -261,3 +261,191 @@ def test_gw_dreq_is_the_required_deceleration_or_zero(lib, rel_mps, want_mps2): 
         assert float(st["GW_TTC"]) == pytest.approx(40.0 / -rel_mps, abs=0.02)
     else:
         assert str(st["GW_TTC"]) == "NotAvailable"
+
+
+def raw(st: dict, name: str) -> int:
+    """A signal's raw value (cantools gives a NamedSignalValue for one with a value table)."""
+    v = st[name]
+    return int(getattr(v, "value", v))
+
+
+class CommandedChain:
+    """test_gateway_timing's Chain with the tester's commands (authentic) and
+    gw_logic_prepare_due(), as main.c calls it after each sensor frame."""
+
+    def __init__(self, lib):  # noqa: F811
+        from test_gateway_timing import Chain
+        self.c = Chain(lib)
+        self.lib = lib
+        lib.gw_logic_on_command.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_bool]
+        lib.gw_logic_on_command.restype = ctypes.c_uint8
+        lib.gw_logic_prepare_due.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_uint8)]
+        lib.gw_logic_prepare_due.restype = ctypes.c_bool
+        self.cmd_counter = 0
+
+    def command(self, t_ms: float, code: int) -> None:
+        assert self.c.rx.send(CMD, t_ms, counter=self.cmd_counter, CMD_Code=code, CMD_Param=0) in (0, 1)
+        self.cmd_counter += 1
+        self.lib.gw_logic_on_command(self.c.logic, self.c.rx.buf, True)
+
+    def prepare_due(self) -> bool:
+        ev = ctypes.c_uint8(0)
+        return bool(self.lib.gw_logic_prepare_due(self.c.logic, ctypes.byref(ev)))
+
+
+def test_gw_armed_is_1_only_while_armed_and_not_latched(lib):  # noqa: F811
+    """DBC GW_Status GW_Armed: the trigger can fire, i.e. armed (a new ignition cycle
+    arms, Disarm disarms, Arm re-arms) and not latched by an earlier trigger. A mutant
+    that said armed || not latched reported 1 while disarmed."""
+    g = CommandedChain(lib)
+    c = g.c
+    armed = []
+    for k in range(6):                                  # inputs valid, monitoring
+        t = 10.0 * k
+        c.esc(t, ESC_DriveDirection=1, ESC_VehicleSpeed=20.0, ESC_LongAccel=0.0)
+        c.sns(t + 0.4, **SNS_OBJ)
+        c.tick(t + 1)
+    armed.append(raw(c.status(), "GW_Armed"))
+    g.command(61.0, CODE["Disarm"])
+    c.esc(70.0, ESC_DriveDirection=1, ESC_VehicleSpeed=20.0, ESC_LongAccel=0.0)
+    c.sns(70.4, **SNS_OBJ)
+    c.tick(71.0)
+    armed.append(raw(c.status(), "GW_Armed"))
+    assert str(c.status()["GW_State"]) == "Disarmed"
+    g.command(75.0, CODE["Arm"])
+    c.tick(76.0)
+    armed.append(raw(c.status(), "GW_Armed"))
+    assert armed == [1, 0, 1]
+
+
+def test_the_inconsistency_flag_clears_when_the_sensor_times_out(lib):  # noqa: F811
+    """gw_logic.h: GW_SensorInconsistent after GW_INCONSISTENT_PERSIST (3) object frames
+    in a row that do not continue their predecessor (here the gap jumps 2 m in 10 ms at
+    zero relative speed, beyond GW_GAP_TOLERANCE_M); it describes the sensor's present
+    trace, so when SNS_Object times out (3 cycles, DBC TimeoutCycles) the flag is 0 (a
+    mutant kept it set until the next object frame)."""
+    c = CommandedChain(lib).c
+    flags = []
+    for k in range(5):
+        t = 10.0 * k
+        c.esc(t, ESC_DriveDirection=1, ESC_VehicleSpeed=20.0, ESC_LongAccel=0.0)
+        c.sns(t + 0.4, SNS_ObjValid=1, SNS_ObjDistance=40.0 + 2.0 * (k % 2), SNS_ObjRelSpeed=0.0,
+              SNS_ObjRelAccel=0.0, SNS_ObjQuality=90)
+        c.tick(t + 1)
+        flags.append(raw(c.status(), "GW_SensorInconsistent"))
+    assert flags == [0, 0, 0, 1, 1]                     # frames 2-4 mismatch: the third sets it
+    for k in range(5, 10):                              # the sensor goes silent, the ESC not
+        t = 10.0 * k
+        c.esc(t, ESC_DriveDirection=1, ESC_VehicleSpeed=20.0, ESC_LongAccel=0.0)
+        c.tick(t + 1)
+    st = c.status()
+    assert raw(st, "GW_SensorValid") == 0 and raw(st, "GW_SensorInconsistent") == 0
+
+
+def test_no_prepare_while_a_trigger_is_latched(lib):  # noqa: F811
+    """A PREPARE (gw_link_prepare) makes the transmitter seal a burst and stop polling
+    for PREPARE_HOLD_MS; after a trigger has latched, no new event can fire until a
+    re-arm, so an unconfirmed inevitable frame must not ask for one (a mutant that left
+    out the latch test did). 100 km/h towards a standing obstacle: the trigger, then a
+    frame whose gap jumps 3 m closer (inconsistent: the run starts over), then one that
+    continues it (consistent, inevitable, unconfirmed); after an Arm it asks again."""
+    g = CommandedChain(lib)
+    c = g.c
+    v = 100 / 3.6
+    gap0 = v * v / 18 + v * 0.3 + 3.0
+    t = 0.0
+    for k in range(300):
+        t = 10.0 * k
+        c.esc(t, ESC_DriveDirection=1, ESC_VehicleSpeed=v, ESC_LongAccel=0.0)
+        c.sns(t + 0.4, SNS_ObjValid=1, SNS_ObjDistance=gap0 - v * t / 1000, SNS_ObjRelSpeed=-v,
+              SNS_ObjRelAccel=0.0, SNS_ObjQuality=90)
+        c.tick(t + 1)
+        if c.fired:
+            break
+    assert len(c.fired) == 1
+    from test_gateway_timing import V_INCONSISTENT, V_UNCONFIRMED
+    jump = 3.0
+    for j, verdict in ((1, V_INCONSISTENT), (2, V_UNCONFIRMED)):
+        tj = t + 10.0 * j
+        c.esc(tj, ESC_DriveDirection=1, ESC_VehicleSpeed=v, ESC_LongAccel=0.0)
+        c.sns(tj + 0.4, SNS_ObjValid=1, SNS_ObjDistance=gap0 - v * tj / 1000 - jump, SNS_ObjRelSpeed=-v,
+              SNS_ObjRelAccel=0.0, SNS_ObjQuality=90)
+        assert c.verdicts[-1] == verdict
+    assert not g.prepare_due()
+    g.command(t + 25.0, CODE["Arm"])
+    tj = t + 30.0
+    c.esc(tj, ESC_DriveDirection=1, ESC_VehicleSpeed=v, ESC_LongAccel=0.0)
+    c.sns(tj + 0.4, SNS_ObjValid=1, SNS_ObjDistance=gap0 - v * tj / 1000 - jump, SNS_ObjRelSpeed=-v,
+          SNS_ObjRelAccel=0.0, SNS_ObjQuality=90)
+    assert c.verdicts[-1] == V_UNCONFIRMED and g.prepare_due()     # re-armed: the run began anew
+
+
+def member_offset(so_path, struct: str, member: str) -> int:
+    """The byte offset of struct's member in the host library, from its DWARF (the
+    library is built with -g): for state the library has no accessor for."""
+    from elftools.elf.elffile import ELFFile
+    with open(so_path, "rb") as f:
+        dw = ELFFile(f).get_dwarf_info()
+        for cu in dw.iter_CUs():
+            for die in cu.iter_DIEs():
+                if die.tag != "DW_TAG_structure_type" or "DW_AT_name" not in die.attributes:
+                    continue
+                if die.attributes["DW_AT_name"].value.decode() != struct:
+                    continue
+                for child in die.iter_children():
+                    name = child.attributes.get("DW_AT_name")
+                    if name and name.value.decode() == member:
+                        return int(child.attributes["DW_AT_data_member_location"].value)
+    raise LookupError(f"{struct}.{member} not in {so_path}")
+
+
+@pytest.mark.parametrize("step_m, flagged", [(0.60, False), (0.61, True)])
+def test_the_gap_may_miss_its_prediction_by_the_tolerance_and_no_more(lib, step_m, flagged):  # noqa: F811
+    """gw_logic.h GW_GAP_TOLERANCE_M = 0.6 m: at zero relative speed a gap that steps
+    by 0.60 m from frame to frame continues its predecessor, one that steps by 0.61 m
+    does not, and after GW_INCONSISTENT_PERSIST (3) such frames GW_SensorInconsistent
+    says so (a mutant that rounded the tolerance up to 0.61 m survived)."""
+    c = CommandedChain(lib).c
+    for k in range(6):
+        t = 10.0 * k
+        c.esc(t, ESC_DriveDirection=1, ESC_VehicleSpeed=20.0, ESC_LongAccel=0.0)
+        c.sns(t + 0.4, SNS_ObjValid=1, SNS_ObjDistance=40.0 + step_m * (k % 2), SNS_ObjRelSpeed=0.0,
+              SNS_ObjRelAccel=0.0, SNS_ObjQuality=90)
+        c.tick(t + 1)
+    assert raw(c.status(), "GW_SensorInconsistent") == int(flagged)
+
+
+@pytest.mark.parametrize("accel_mps2, a0_mps2", [(-0.01, 0.01), (-0.02, 0.02), (0.01, 0.0), (0.0, 0.0)])
+def test_the_states_deceleration_is_the_escs_from_its_first_step(lib, accel_mps2, a0_mps2):  # noqa: F811
+    """decision.h: a0 is the ego's present deceleration, >= 0: ESC_LongAccel's negative
+    values (DBC resolution 0.01 m/s^2) from the first step, 0 for an accelerating ego
+    (a mutant that took -0.01 m/s^2 as 0 survived). The ESC frame 0.5 ms after the
+    sensor frame: its age is 0, no extrapolation."""
+    from test_gateway_timing import Chain
+    c = Chain(lib)
+    for k in range(4):
+        c.esc(10.0 * k, ESC_DriveDirection=1, ESC_VehicleSpeed=20.0, ESC_LongAccel=accel_mps2)
+        c.sns(10.0 * k - 0.5, SNS_ObjValid=1, SNS_ObjDistance=80.0, SNS_ObjRelSpeed=0.0, SNS_ObjRelAccel=0.0,
+              SNS_ObjQuality=90)
+    state = ctypes.cast(c.logic, ctypes.POINTER(ctypes.c_float))
+    offset_floats = (8 + 12) // 4       # struct gw_cal (3 x u16 + pad), decision_cal_t; v, then a0
+    assert state[offset_floats + 1] == pytest.approx(a0_mps2, abs=1e-6)
+
+
+def test_the_criterion_reruns_only_after_a_bound_decided_frame(lib, gateway_host_lib):  # noqa: F811
+    """gw_logic.c: when the integer bound decides a frame inevitable, the float criterion
+    runs after it (gw_logic_finish) for the report, and bound_disagree counts the frames
+    where it does not confirm the bound (main.c prints it). Frames the criterion itself
+    judged were never bound-decided: normal driving, 80 m behind a car at the same speed,
+    leaves bound_disagree at 0 (a mutant that ran the criterion after every frame counted
+    each of them)."""
+    from test_gateway_timing import Chain
+    c = Chain(lib)
+    for k in range(20):
+        t = 10.0 * k
+        c.esc(t, ESC_DriveDirection=1, ESC_VehicleSpeed=20.0, ESC_LongAccel=0.0)
+        c.sns(t + 0.4, SNS_ObjValid=1, SNS_ObjDistance=80.0, SNS_ObjRelSpeed=0.0, SNS_ObjRelAccel=0.0,
+              SNS_ObjQuality=90)
+        c.tick(t + 1)
+    off = member_offset(gateway_host_lib, "gw_logic", "bound_disagree")
+    assert c.logic.raw[off] == 0

@@ -292,3 +292,53 @@ def test_a_stale_frame_tells_its_trigger_or_none(lib):  # noqa: F811
     assert lib.h_rim_last_mask() == 0x0F
     assert rim.rx(frame(bytes([0x7F, 0, 0, 0]), 5)) == (RIM_STALE, RV["REPLAY"])   # no known payload type
     assert lib.h_rim_last_mask() == 0
+
+
+@pytest.mark.parametrize("earlier_marks", [0, 1, 2, 15])
+def test_each_boot_programs_the_first_erased_mark(lib, earlier_marks):  # noqa: F811
+    """rim_logic.h: a boot that finds k marks of earlier boots cut short (each one a
+    boot window the floor must skip) programs the first erased byte, so that the next
+    boot finds k + 1. A mutant that always programmed byte 0 left one mark after any
+    number of cut boots: the boot after them would start its floor k - 1 windows too low,
+    below counters it may have accepted (a replay window)."""
+    lib.h_ee_fill(0xFF)
+    lib.h_ee_power_on()
+    lib.h_ee_set_busy_polls(3)
+    lib.h_ee_write_raw(MARK_AREA, bytes(earlier_marks), earlier_marks)
+    rim = OwnRim(lib)
+    before = lib.h_ee_writes()
+    for _ in range(100):
+        rim.poll()
+        if lib.h_ee_writes() > before:
+            break
+    assert lib.h_ee_writes() == before + 1                  # the mark: this boot's first write
+    marks = ctypes.create_string_buffer(MARKS)
+    lib.h_ee_read_raw(MARK_AREA, marks, MARKS)
+    assert marks.raw == b"\x00" * (earlier_marks + 1) + b"\xff" * (MARKS - earlier_marks - 1)
+
+
+def test_with_every_mark_used_the_marks_are_freed_once_the_reservation_covers_them(lib):  # noqa: F811
+    """rim_logic.h: with all RIM_BOOT_MARKS used the rim has no boot window; its floor
+    starts above every window the marks stand for, and once the reservation written at
+    boot lies above that floor the marks are erased for the boots to come. Polled from
+    boot until idle: the reservation lands first, then the 16 marks are erased (a mutant
+    that erased only while the reservation was not above the floor never freed them:
+    every later boot without a window)."""
+    lib.h_ee_fill(0xFF)
+    lib.h_ee_power_on()
+    lib.h_ee_set_busy_polls(3)
+    lib.h_ee_write_raw(MARK_AREA, bytes(MARKS), MARKS)
+    rim = OwnRim(lib)
+    marks = ctypes.create_string_buffer(MARKS)
+    erased_at = reserved_at = None
+    for k in range(3000):
+        rim.poll()
+        lib.h_ee_read_raw(MARK_AREA, marks, MARKS)
+        if erased_at is None and b"\xff" in marks.raw:
+            erased_at = k
+        if reserved_at is None and lib.h_ectr_load(CTR_AREA) == 0:      # ECTR_LOADED: it landed
+            reserved_at = k
+        if rim.idle() and k > 100:
+            break
+    assert marks.raw == b"\xff" * MARKS
+    assert reserved_at is not None and erased_at is not None and reserved_at < erased_at

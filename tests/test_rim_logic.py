@@ -514,6 +514,8 @@ def test_an_update_writes_its_slot_unmarked_and_the_mark_last(lib):
     assert lib.h_ectr_load(CTR_AREA) == ECTR_BLANK
     counts = []
     for v in (100, 200, 300):
+        if v == 300:        # a reset: what the slots' commit bytes say comes from the EEPROM
+            assert lib.h_ectr_load(CTR_AREA) == ECTR_LOADED and lib.h_ectr_committed() == 200
         before = lib.h_ee_writes()
         assert lib.h_ectr_begin(v)
         lib.h_ectr_run(1000)

@@ -124,6 +124,12 @@ def _lost_row(task: dict, exc: BaseException) -> dict:
             "error": f"{type(exc).__name__}: {msg}"}
 
 
+#: runs submitted ahead per worker (and at least IN_FLIGHT_MIN): enough that no
+#: worker waits for its next run between two results
+IN_FLIGHT_PER_WORKER = 4
+IN_FLIGHT_MIN = 8
+
+
 def run(sweep: Sweep, out: Path, *, workers: int | None = None, scheduler: str | None = None,
         resume: bool = False, tty: bool | None = None, connect_timeout_s: float = CONNECT_TIMEOUT_S,
         checkpoint_s: float = store.CHECKPOINT_S, stream=None) -> dict:
@@ -157,17 +163,39 @@ def run(sweep: Sweep, out: Path, *, workers: int | None = None, scheduler: str |
         if todo:
             from dask.distributed import as_completed
             progress = Progress(len(sweep.runs), len(kept), tty=tty, stream=stream)
-            tasks = {r.key: r.task(sweep.judge, sweep.build_id) for r in todo}
-            futures = client.map(run_task, list(tasks.values()), key=[f"run-{k}" for k in tasks], pure=False)
-            owner = {f.key: tasks[f.key[len("run-"):]] for f in futures}
-            for fut in as_completed(futures):
+            # A window of runs in flight, topped up as they finish: the scheduler
+            # holds a few per worker instead of the whole sweep (10 176 resolved
+            # scenarios were a 16.6 MiB graph, and Dask warned of it on the terminal).
+            pending = iter(todo)
+            owner: dict = {}
+
+            def submit_next():
+                r = next(pending, None)
+                if r is None:
+                    return None
+                task = r.task(sweep.judge, sweep.build_id)
+                fut = client.submit(run_task, task, key=f"run-{r.key}", pure=False)
+                owner[fut.key] = task
+                return fut
+
+            in_flight = as_completed()
+            for _ in range(max(IN_FLIGHT_PER_WORKER * n_workers, IN_FLIGHT_MIN)):
+                fut = submit_next()
+                if fut is None:
+                    break
+                in_flight.add(fut)
+            for fut in in_flight:
                 try:
                     row = fut.result()
                 except Exception as exc:      # KilledWorker and the like: not the run's own failure
                     row = _lost_row(owner[fut.key], exc)
+                owner.pop(fut.key, None)
                 fut.release()
                 rows.add(row)
                 progress.update(row)
+                nxt = submit_next()
+                if nxt is not None:
+                    in_flight.add(nxt)
         complete = True
     except KeyboardInterrupt:
         pass

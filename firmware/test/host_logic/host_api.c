@@ -216,7 +216,7 @@ bool h_tl_repeat_trigger(uint8_t seq, uint8_t event, uint8_t mask)
 }
 bool h_tl_read_delivery(uint8_t *event, uint8_t *confirmed)
 {
-    struct tl_delivery d;
+    struct tl_delivery d = { 0 };   /* a failed read leaves it unwritten: the caller gets zeros */
     bool ok = tl_read_delivery(&h_link, &d);
     *event = d.event;
     *confirmed = d.confirmed;

@@ -170,11 +170,15 @@ guest: apt-deps
 # it with --bench live and --bench hil at LIVE_TIME_SCALE (Python is 10-40x
 # slower in the guest). The host's --bench sim run first computes the plant's
 # frames and the oracle's verdicts that the guest reuses (build/blackbox/).
-LIVE_TIME_SCALE ?= 0.1
-# The guest's whole run (tests/live, then the HIL dry runs at time scale 0.1) took
-# 269 + 178 s + the HIL pass on this 2-core machine (2026-12-17) and ran into the
+# 0.05: at 0.1 the guest's live simulator fell behind the wall clock (a fresh clone,
+# 2026-12-17: 29.85 virtual s of the two HIL passes took 549.7 wall s instead of
+# 298.5, the pacer 251 s behind, and the UART pass then saw triggers 43-60 ms late
+# and no GW_RejectCounters); the slower clock gives it twice the room.
+LIVE_TIME_SCALE ?= 0.05
+# The guest's whole run (tests/live 260-270 s, then the HIL dry runs: 198 + 206 s at
+# time scale 0.1, about twice that at 0.05) on this 2-core machine ran into the
 # guest's default 600 s: GUEST_TIMEOUT gives it room (the CI limit is 90 min).
-GUEST_TIMEOUT ?= 1500
+GUEST_TIMEOUT ?= 2400
 test-live: deps firmware simbench guest
 	@$(PY) -m pytest -q -p no:cacheprovider tests/test_blackbox.py
 	@GUEST_TIMEOUT=$(GUEST_TIMEOUT) tools/guest/run-in-guest sh -c '$(PY) -m pytest -q tests/live; rc=$$?; \

@@ -136,7 +136,8 @@ sim-status: venv
 TEST_JOBS    ?= auto
 # make test-slow: the tests that build or start something of their own (the
 # distributed sweep's dask scheduler and workers, the fuzz targets, the 50 ms DBC
-# firmware), kept out of make test's 5 minutes; .ci/run runs both.
+# firmware) and the four longest end-to-end tests (11-20 s each), kept out of make
+# test's 5 minutes; .ci/run runs both.
 test: deps firmware simbench
 	@$(PY) -m pytest -n $(TEST_JOBS) --dist loadgroup -m "not slow"
 

@@ -155,6 +155,7 @@ def test_every_library_scenario_runs(name):
 
 
 @settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@pytest.mark.slow     # long end to end: make test-slow (make test keeps its 5 minutes)
 @given(v=st.floats(20, 130), v_obst=st.floats(0, 60), ttc0=st.floats(2.0, 4.0),
        obst_brake=st.one_of(st.none(), st.floats(1.0, 9.0)), ego_brake_ttc=st.one_of(st.none(), st.floats(0.2, 1.5)),
        mu=st.floats(0.5, 1.1))

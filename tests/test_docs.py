@@ -61,6 +61,7 @@ def test_python_blocks_run(doc, code, tmp_path):
     assert r.returncode == 0, f"{doc.name}: {r.stderr[-600:]}"
 
 
+@pytest.mark.slow     # long end to end: make test-slow (make test keeps its 5 minutes)
 def test_sh_examples_run(tmp_path):
     """In a fresh folder (plant/ linked in), with the bench of make flash-sim running as
     the README says, in the order the docs give them."""

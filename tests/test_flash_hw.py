@@ -53,6 +53,7 @@ def intel_hex(path) -> dict[int, int]:
     return mem
 
 
+@pytest.mark.slow     # long end to end: make test-slow (make test keeps its 5 minutes)
 def test_gateway_dry_run_writes_the_simulators_images_to_an_at90can128():
     r = make("BOARD=gateway", "DRY_RUN=1")
     assert r.returncode == 0, r.stdout + r.stderr

@@ -432,6 +432,7 @@ def test_no_trigger_when_reversing_or_below_10_kmh(gw):
     assert triggers(gw) == []
 
 
+@pytest.mark.slow     # long end to end: make test-slow (make test keeps its 5 minutes)
 def test_calibration_by_command_is_used_and_kept_in_eeprom(gw):
     """D_max = 6 m/s^2 (SetCalibration, item 1, 24 x 0.25): the band moves to the
     oracle's with that calibration; the value survives a reset of the gateway

@@ -71,12 +71,13 @@
  * bookkeeping finishes, 141 us when a 1 ms tick's work falls in between).
  * The PREPARE seals the first RADIO_BURST_SEALED_AHEAD copies (more would
  * delay a PREPARE that comes one sensor frame before its TRIGGER: 8 seals of
- * ~0.6 ms put the first copy 0.5 ms later); each later copy is sealed while
- * the one before is on air (0.42 ms of the seal's ~0.6 ms), so copies 7 and
- * 8 come ~0.19 ms later than the period says, as do all copies of a burst
- * not sealed ahead (no PREPARE: 0.73-1.0 ms a copy): its rims' slots come
- * early by up to that, which CSMA-CA absorbs. The rims place their
- * confirmation slots after the burst's end by it. */
+ * ~0.6 ms put the first copy 0.5 ms later); the transmitter's next 1 ms
+ * ticks seal the others, one a tick, so a TRIGGER a sensor period later finds
+ * all eight ready. A TRIGGER before that, and a burst not sealed ahead (no
+ * PREPARE: 0.73-1.0 ms a copy), seal each later copy while the one before is
+ * on air (0.42 ms of the seal's ~0.6 ms), ~0.19 ms later than the period
+ * says: its rims' slots come early by up to that, which CSMA-CA absorbs. The
+ * rims place their confirmation slots after the burst's end by it. */
 #define RADIO_BURST_COPIES          8u
 #define RADIO_BURST_SEALED_AHEAD    6u
 #define RADIO_TRIGGER_PSDU_BYTES    28u     /* 14 header, 4 payload, 8 MIC, 2 FCS */

@@ -319,6 +319,15 @@ static uint8_t copy_ctr_mask(uint8_t mask, uint8_t copy_index)
     return (copy_index & 1u) ? up : (uint8_t)(mask & (uint8_t)~up);
 }
 
+/* Copy i of the burst for event/mask into its buffer, with its own counters;
+ * its length (0: no seal, the counter store refused). */
+static uint8_t seal_copy(uint8_t i, uint8_t event, uint8_t mask)
+{
+    prep_len[i] = seal_trigger(prep_psdu[i], F154_BROADCAST_ADDR, false, event, mask, i,
+                               copy_ctr_mask(mask, i));
+    return prep_len[i];
+}
+
 /* Seal the first `copies` frames of the burst now, so that the TRIGGER only
  * loads them (PREPARE: TX_BURST_SEALED_AHEAD; a TRIGGER waiting for a poll's
  * reply: the first); the others are sealed while the one before is on air. */
@@ -338,9 +347,7 @@ static void prepare(uint8_t event, uint8_t mask, uint8_t copies)
         prep_len[i] = 0;
     }
     for (uint8_t i = 0; i < copies && i < TX_BURST_COPIES; i++) {
-        prep_len[i] = seal_trigger(prep_psdu[i], F154_BROADCAST_ADDR, false, event, mask, i,
-                                   copy_ctr_mask(mask, i));
-        if (prep_len[i] == 0u) {
+        if (seal_copy(i, event, mask) == 0u) {
             return;
         }
     }
@@ -371,8 +378,7 @@ static void seal_next_copy(uint8_t mask)
         prep_until_ms = tick_now_ms() + PREPARE_HOLD_MS;
         prep_valid = true;
     }
-    prep_len[i] = seal_trigger(prep_psdu[i], F154_BROADCAST_ADDR, false, dlv.event, mask, i,
-                               copy_ctr_mask(mask, i));
+    (void)seal_copy(i, dlv.event, mask);
 }
 
 /* The copies a PREPARE left unsealed (TX_BURST_SEALED_AHEAD of TX_BURST_COPIES),
@@ -389,10 +395,11 @@ static void prep_seal_tick(void)
     }
     for (uint8_t i = 0; i < TX_BURST_COPIES; i++) {
         if (prep_len[i] == 0u) {
-            prep_len[i] = seal_trigger(prep_psdu[i], F154_BROADCAST_ADDR, false, prep_event, prep_mask, i,
-                                       copy_ctr_mask(prep_mask, i));
-            if (prep_len[i] == 0u) {
+            if (seal_copy(i, prep_event, prep_mask) == 0u) {
                 prep_valid = false;     /* no seal (counter store): the TRIGGER seals its own */
+                uart_puts("prepare: copy ");
+                uart_put_u32((uint32_t)i + 1u);
+                uart_puts(" not sealed (counter store), dropped: the TRIGGER seals its own\n");
             }
             return;
         }

@@ -59,14 +59,25 @@ def test_the_gateways_status_arrives_every_10_ms_of_virtual_time(live, channel):
         t0 = time.time()
         got = _collect(bus, 3.0)
     st = _stats(live)
-    from harness.live import lag_since
+    from harness.live import BEHIND_THRESHOLD_S, lag_since
     lag_s, slipped_s = lag_since(st, t0)
     stamps = [m.timestamp for m in got if m.arbitration_id == STATUS.frame_id]
     assert len(stamps) >= 10, f"{len(stamps)} GW_Status in 3 s at time scale {TIME_SCALE}"
     gaps = [b - a for a, b in zip(stamps, stamps[1:])]
     period_s = STATUS.cycle_time / 1000 / TIME_SCALE
-    # the median interval is the pace; a lag the pacer recorded may shift single frames
-    assert statistics.median(gaps) == pytest.approx(period_s, abs=2 * st["step_wall_s"] + 0.002), (gaps, st)
+    jitter_s = 2 * st["step_wall_s"] + 0.002
+    if lag_s <= max(BEHIND_THRESHOLD_S, 2 * st["step_wall_s"]) and slipped_s == 0:
+        # on pace all along: the median interval is the pace (a lag within the
+        # scheduler's jitter may shift single frames)
+        assert statistics.median(gaps) == pytest.approx(period_s, abs=jitter_s), (gaps, st)
+    else:
+        # the pacer fell behind in this window (a slow or shared guest): faster
+        # than the pace only by catching up a lag it reported, and whatever is
+        # slower is what it said it lagged and gave up (a slowness it did not
+        # report would fail here)
+        span, due = stamps[-1] - stamps[0], (len(stamps) - 1) * period_s
+        assert span >= due - lag_s - jitter_s, (gaps, st)
+        assert span <= due + slipped_s + lag_s + jitter_s, (span, due, lag_s, slipped_s, st)
     print(f"\nGW_Status on {channel}: median {1e3 * statistics.median(gaps):.2f} ms wall "
           f"(expected {1e3 * period_s:.1f}); pacer lag in this window {1e3 * lag_s:.1f} ms, slipped "
           f"{slipped_s:.3f} s; since start: {st['behind_episodes']} episode(s) behind, "

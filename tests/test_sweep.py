@@ -9,6 +9,7 @@ import json
 import socket
 import subprocess
 import sys
+import types
 
 import pytest
 from scipy.optimize import brentq
@@ -228,6 +229,35 @@ def test_rows_keep_their_types_and_a_cut_journal_line_is_counted(tmp_path):
     assert t[1]["out.latency_ms.FL"] is None and t[1]["error"] == "ChipError: x"
     csv_lines = (tmp_path / store.CSV).read_text().splitlines()
     assert csv_lines[0].split(",")[:3] == ["run", "key", "outcome"] and len(csv_lines) == 3
+
+
+def test_the_tables_take_a_bounded_share_of_the_client(tmp_path, monkeypatch):
+    """A table rewrite costs in proportion to the rows; at 4400 rows every 5 s it
+    held the client (and the embedded scheduler in it) for most of its time and
+    decision_space fell from 192 to 57 runs a minute. On a fake clock: a rewrite of
+    n rows takes n ms, a row comes every 50 ms; the rewrites take at most
+    2 % of the time (+ the last one), and the journal has every row."""
+    now = [0.0]
+    writes = []
+
+    def slow_write(out, rows):
+        writes.append(len(rows))
+        now[0] += 1e-3 * len(rows)
+
+    monkeypatch.setattr(store, "write_tables", slow_write)
+    monkeypatch.setattr(store, "time", types.SimpleNamespace(monotonic=lambda: now[0]))
+    st = store.RowStore(tmp_path, checkpoint_s=5.0)
+    for i in range(4000):
+        st.add({"run": i, "key": f"k{i}", "outcome": "triggered"})
+        now[0] += 0.05
+    in_tables = sum(1e-3 * n for n in writes)
+    assert len(writes) >= 3
+    assert in_tables <= 0.02 * now[0] + 1e-3 * writes[-1]      # 2 %: 1/CHECKPOINT_COST_RATIO
+    # every 5 s, as before this bound, it would have been far more
+    assert len(writes) < 200 / 5 / 2
+    st.close()
+    rows, bad = store.read_journal(tmp_path)
+    assert len(rows) == 4000 and bad == 0
 
 
 def test_junit_has_one_case_per_run(tmp_path):

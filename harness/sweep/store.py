@@ -6,6 +6,11 @@ leaves behind and what ``--resume`` reads. ``DIR/runs.parquet`` (pyarrow) and
 ``DIR/runs.csv`` are rewritten from it, each atomically (a temporary file
 renamed over the old one), at most every ``checkpoint_s`` while the sweep runs
 and once at its end; ``summary.json`` says whether the sweep was complete.
+A rewrite costs in proportion to the rows (1.2 s at 4900 rows of 135 columns):
+the next one waits at least CHECKPOINT_COST_RATIO times the last one's time, so
+the tables never take more than 1/CHECKPOINT_COST_RATIO of the client, which
+runs the embedded cluster's scheduler too (every 5 s at 4400 rows they had cut
+decision_space from 192 to 57 runs a minute: the scheduler waited on them).
 A journal line cut short by a power cut is skipped on reading, and counted.
 """
 from __future__ import annotations
@@ -19,6 +24,7 @@ from pathlib import Path
 
 JOURNAL, PARQUET, CSV = "runs.jsonl", "runs.parquet", "runs.csv"
 CHECKPOINT_S = 5.0
+CHECKPOINT_COST_RATIO = 50.0    # wall time between table rewrites >= 50 x the last one's
 #: column order: who, what was varied, the inputs, the verdict, the outputs
 _ORDER = ("run", "key", "outcome", "passed", "reasons", "error", "wall_s", "cpu_s", "bench_cpu_s", "worker", "build_id")
 
@@ -93,15 +99,18 @@ class RowStore:
     """The journal and the tables of one sweep's output folder."""
 
     def __init__(self, out: Path, rows: list[dict] | None = None, checkpoint_s: float = CHECKPOINT_S,
-                 wanted: set[str] | None = None):
+                 wanted: set[str] | None = None, clock=None):
         self.out = Path(out)
         self.out.mkdir(parents=True, exist_ok=True)
         self.rows: dict[str, dict] = {r["key"]: r for r in rows or []}
         self.wanted = wanted          # the keys of this sweep (None: every key of the journal)
         self.checkpoint_s = checkpoint_s
         self._journal = open(self.out / JOURNAL, "a")
+        self._clock = clock or time.monotonic
         self._last = -math.inf
+        self._cost = 0.0              # wall s of the last table rewrite
         self._dirty = True
+        self.table_writes = 0
 
     def add(self, row: dict) -> None:
         self._journal.write(json.dumps(row, separators=(",", ":"), allow_nan=True) + "\n")
@@ -109,14 +118,17 @@ class RowStore:
         os.fsync(self._journal.fileno())
         self.rows[row["key"]] = row
         self._dirty = True
-        if time.monotonic() - self._last >= self.checkpoint_s:
+        if self._clock() - self._last >= max(self.checkpoint_s, CHECKPOINT_COST_RATIO * self._cost):
             self.flush()
 
     def flush(self) -> None:
         if self._dirty:
+            t0 = self._clock()
             write_tables(self.out, list(self.rows.values()))
+            self._cost = self._clock() - t0
+            self.table_writes += 1
             self._dirty = False
-        self._last = time.monotonic()
+        self._last = self._clock()
 
     def close(self) -> None:
         """The tables from the journal as it is on disk: a row written there just

@@ -133,8 +133,14 @@ def resume_after_a_run_is_removed(f: Path, out: Path, where: list[str]) -> None:
     assert s["complete"] and s["resumed_rows"] == 1
 
 
-def _wait_for_file(p: Path, procs: list[subprocess.Popen]) -> None:
-    while not p.exists():
+def _scheduler_address(p: Path, procs: list[subprocess.Popen]) -> str:
+    """The address in the scheduler's file, once the file is whole: the scheduler
+    creates it before it writes it (test-slow once read it empty)."""
+    while True:
+        try:
+            return json.loads(p.read_text())["address"]
+        except (FileNotFoundError, json.JSONDecodeError, KeyError):
+            pass
         for pr in procs:
             assert pr.poll() is None, f"{pr.args[:2]} ended with {pr.returncode}"
         time.sleep(0.05)
@@ -150,8 +156,7 @@ def test_the_same_sweep_through_a_dask_scheduler_and_two_workers(embedded, tmp_p
     procs = [subprocess.Popen([str(DASK), "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
                                "--scheduler-file", str(sched_file)], **common)]
     try:
-        _wait_for_file(sched_file, procs)
-        addr = json.loads(sched_file.read_text())["address"]
+        addr = _scheduler_address(sched_file, procs)
         assert addr.startswith("tcp://127.0.0.1:")
         for _ in range(2):
             procs.append(subprocess.Popen([str(DASK), "worker", addr, "--nthreads", "1", "--host", "127.0.0.1",

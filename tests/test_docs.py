@@ -25,7 +25,8 @@ SKIP = {
     "--bench": "the suite itself", "--live": "needs vcan0",
     "run plant/scenarios/ ": "the whole library: tests/test_cosim.py runs every scenario",
     "run plant/scenarios/  ": "the whole library",
-    "harness sweep": "needs a sweep file of the user's; tests/test_sweep.py runs sweeps",
+    "harness sweep": "writes build/sweeps/<name> (a second run needs --resume); tests/test_sweep.py lists "
+                     "the shipped sweeps and runs sweeps of its own",
 }
 
 

@@ -36,6 +36,16 @@ def cli(*args: str) -> subprocess.CompletedProcess:
 # -- the file --------------------------------------------------------------------------
 
 
+def test_the_shipped_sweeps_list_what_their_comments_say():
+    """What the README's first sweep and the big one would run, without running them:
+    3 speeds x 2 gaps x 2 repetitions, and 192 cases x 53 random draws."""
+    for name, runs in (("ccr_speed_gap", 3 * 2 * 2), ("decision_space", 192 * 53)):
+        r = cli(f"sweeps/{name}.toml", "--list")
+        assert r.returncode == 0, r.stderr
+        assert r.stderr == f"{runs} runs (0 duplicate points skipped)\n", r.stderr
+        assert len(r.stdout.splitlines()) == runs
+
+
 def test_a_range_includes_its_end_and_a_list_is_taken_as_given():
     s = parse("[axes]\nego.speed_kmh = {from = 10, to = 160, step = 10}\n"
               '"obstacle.gap_m" = [20.0, 40.5]\n[axes.road]\nmu = {from = 0.3, to = 0.9, step = 0.1}\n')

@@ -257,17 +257,18 @@ def test_the_tables_take_a_bounded_share_of_the_client(tmp_path, monkeypatch):
     monkeypatch.setattr(store, "write_tables", slow_write)
     monkeypatch.setattr(store, "time", types.SimpleNamespace(monotonic=lambda: now[0]))
     st = store.RowStore(tmp_path, checkpoint_s=5.0)
-    for i in range(4000):
+    rows_n, row_every_s = 4000, 0.05
+    for i in range(rows_n):
         st.add({"run": i, "key": f"k{i}", "outcome": "triggered"})
-        now[0] += 0.05
+        now[0] += row_every_s
     in_tables = sum(1e-3 * n for n in writes)
     assert len(writes) >= 3
     assert in_tables <= 0.02 * now[0] + 1e-3 * writes[-1]      # 2 %: 1/CHECKPOINT_COST_RATIO
     # every 5 s, as before this bound, it would have been far more
-    assert len(writes) < 200 / 5 / 2
+    assert len(writes) < rows_n * row_every_s / 5 / 2
     st.close()
     rows, bad = store.read_journal(tmp_path)
-    assert len(rows) == 4000 and bad == 0
+    assert len(rows) == rows_n and bad == 0
 
 
 def test_junit_has_one_case_per_run(tmp_path):

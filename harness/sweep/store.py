@@ -110,7 +110,6 @@ class RowStore:
         self._last = -math.inf
         self._cost = 0.0              # wall s of the last table rewrite
         self._dirty = True
-        self.table_writes = 0
 
     def add(self, row: dict) -> None:
         self._journal.write(json.dumps(row, separators=(",", ":"), allow_nan=True) + "\n")
@@ -126,7 +125,6 @@ class RowStore:
             t0 = self._clock()
             write_tables(self.out, list(self.rows.values()))
             self._cost = self._clock() - t0
-            self.table_writes += 1
             self._dirty = False
         self._last = self._clock()
 

@@ -59,6 +59,7 @@ def check_time_scale(time_scale: float) -> float:
 class LiveStats:
     time_scale: float
     step_wall_s: float
+    behind_threshold_s: float = BEHIND_THRESHOLD_S   # wall lag that counts as behind (at least two steps)
     t_virtual_s: float = 0.0
     wall_s: float = 0.0
     frames_to_bus: int = 0
@@ -97,7 +98,7 @@ class LiveBridge:
         # a lag within two steps is the scheduler's jitter, not a pace the bench cannot keep
         self.behind_threshold_s = max(behind_threshold_s, 2 * step_wall_s)
         self.resync_s = resync_s
-        self.stats = LiveStats(self.time_scale, step_wall_s)
+        self.stats = LiveStats(self.time_scale, step_wall_s, self.behind_threshold_s)
         self.stats_file = Path(stats_file) if stats_file else None
         self._log = log or (lambda line: print(line, file=sys.stderr, flush=True))
         self._episode_max_s = 0.0

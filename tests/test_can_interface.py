@@ -219,13 +219,13 @@ def test_python_can_logger_records_the_simulated_bus(tmp_path):
     import signal
     import time
 
+    from tests.test_interrupt import sigint_as_a_terminal_leaves_it
+
     log = tmp_path / "out.log"
     env = dict(os.environ, TRIGGER_CHAIN_SIM_DIR=str(tmp_path / "nosim"))
-    # SIGINT as a terminal leaves it: a background job (CI started with &) inherits it
-    # ignored, and can.logger then never saw the Ctrl-C (the fresh clone's make test)
     p = subprocess.Popen([sys.executable, "-m", "can.logger", "-i", "simbench", "-f", str(log)],
                          env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+                         preexec_fn=sigint_as_a_terminal_leaves_it)
     try:
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and (not log.exists() or log.stat().st_size < 20_000):

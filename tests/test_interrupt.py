@@ -17,6 +17,13 @@ from harness import inspection, paths, runs
 LIB = paths.ROOT / "plant" / "scenarios"
 
 
+def sigint_as_a_terminal_leaves_it() -> None:
+    """Popen's preexec_fn for a child that a test stops with Ctrl-C: SIGINT at its
+    default. A background job (a CI started with &) inherits it ignored, and
+    Python then keeps ignoring it: the Ctrl-C would never arrive."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_an_interrupted_run_marks_its_outputs_partial(tmp_path):
     def ctrl_c_at_1s(t, end):
         if t >= 1.0:
@@ -58,7 +65,7 @@ def _sigint_after(args, t_s):
     """Start the CLI, wait for a trace line stamped after t_s, then Ctrl-C its process group."""
     p = subprocess.Popen([sys.executable, "-m", "harness", *args], cwd=paths.ROOT, stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True, start_new_session=True,
-                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+                         preexec_fn=sigint_as_a_terminal_leaves_it)
     first = ""
     while True:
         line = p.stdout.readline()

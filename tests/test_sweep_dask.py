@@ -23,6 +23,7 @@ import pytest
 
 from harness import cosim, paths, scenario
 from harness.sweep import report, spec, store
+from tests.test_interrupt import sigint_as_a_terminal_leaves_it
 
 SWEEP = f"""
 name = "dask_small"
@@ -202,10 +203,9 @@ def test_ctrl_c_keeps_every_finished_row_and_marks_the_summary_partial(embedded,
     f, out0, _ = embedded
     out = tmp_path / "out"
     journal = out / store.JOURNAL
-    # SIGINT as a terminal leaves it (a background job inherits it ignored)
     p = subprocess.Popen([sys.executable, "-m", "harness", "sweep", str(f), "--workers", "1", "--out", str(out)],
                          cwd=paths.ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+                         preexec_fn=sigint_as_a_terminal_leaves_it)
     while not (journal.exists() and journal.read_text().endswith("\n")):
         assert p.poll() is None, "the sweep ended before its first row"
         time.sleep(0.02)

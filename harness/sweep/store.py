@@ -99,14 +99,13 @@ class RowStore:
     """The journal and the tables of one sweep's output folder."""
 
     def __init__(self, out: Path, rows: list[dict] | None = None, checkpoint_s: float = CHECKPOINT_S,
-                 wanted: set[str] | None = None, clock=None):
+                 wanted: set[str] | None = None):
         self.out = Path(out)
         self.out.mkdir(parents=True, exist_ok=True)
         self.rows: dict[str, dict] = {r["key"]: r for r in rows or []}
         self.wanted = wanted          # the keys of this sweep (None: every key of the journal)
         self.checkpoint_s = checkpoint_s
         self._journal = open(self.out / JOURNAL, "a")
-        self._clock = clock or time.monotonic
         self._last = -math.inf
         self._cost = 0.0              # wall s of the last table rewrite
         self._dirty = True
@@ -117,16 +116,16 @@ class RowStore:
         os.fsync(self._journal.fileno())
         self.rows[row["key"]] = row
         self._dirty = True
-        if self._clock() - self._last >= max(self.checkpoint_s, CHECKPOINT_COST_RATIO * self._cost):
+        if time.monotonic() - self._last >= max(self.checkpoint_s, CHECKPOINT_COST_RATIO * self._cost):
             self.flush()
 
     def flush(self) -> None:
         if self._dirty:
-            t0 = self._clock()
+            t0 = time.monotonic()
             write_tables(self.out, list(self.rows.values()))
-            self._cost = self._clock() - t0
+            self._cost = time.monotonic() - t0
             self._dirty = False
-        self._last = self._clock()
+        self._last = time.monotonic()
 
     def close(self) -> None:
         """The tables from the journal as it is on disk: a row written there just

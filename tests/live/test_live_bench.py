@@ -59,14 +59,14 @@ def test_the_gateways_status_arrives_every_10_ms_of_virtual_time(live, channel):
         t0 = time.time()
         got = _collect(bus, 3.0)
     st = _stats(live)
-    from harness.live import BEHIND_THRESHOLD_S, lag_since
+    from harness.live import lag_since
     lag_s, slipped_s = lag_since(st, t0)
     stamps = [m.timestamp for m in got if m.arbitration_id == STATUS.frame_id]
     assert len(stamps) >= 10, f"{len(stamps)} GW_Status in 3 s at time scale {TIME_SCALE}"
     gaps = [b - a for a, b in zip(stamps, stamps[1:])]
     period_s = STATUS.cycle_time / 1000 / TIME_SCALE
     jitter_s = 2 * st["step_wall_s"] + 0.002
-    if lag_s <= max(BEHIND_THRESHOLD_S, 2 * st["step_wall_s"]) and slipped_s == 0:
+    if lag_s <= st["behind_threshold_s"] and slipped_s == 0:
         # on pace all along: the median interval is the pace (a lag within the
         # scheduler's jitter may shift single frames)
         assert statistics.median(gaps) == pytest.approx(period_s, abs=jitter_s), (gaps, st)
